@@ -1,0 +1,20 @@
+# Top-level config. The env's own file picks its default policy and algorithm;
+# `policy=...` and `algo=...` on the command line override them.
+defaults:
+  - env: consensus
+  - _self_
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+
+seed: 0
+# Where the run writes config.yaml, metrics.csv, checkpoints and figures;
+# null = runs/<env>-<policy>-<algo>-<date>-<time>.
+run_dir: null
+
+# train.py makes its own run directory: Hydra writes nothing and does not chdir.
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

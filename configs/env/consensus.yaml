@@ -1,0 +1,21 @@
+# @package _global_
+# The swarm of seed 000. Its expert makes imitation the default algorithm.
+defaults:
+  - /policy: consensus
+  - /algo: imitation
+  - _self_
+
+env:
+  name: consensus
+  num_robots: 6
+  topology: [complete, cycle, line, random]
+  gain: 1.0
+  dt: 0.01
+  episode_length: 500
+  max_speed: 0.0
+  init_radius: 1.0
+  edge_prob: 0.3
+  comm_radius: 1.0
+  weighted: false
+  consensus_eps: 0.01
+  control_cost: 0.01

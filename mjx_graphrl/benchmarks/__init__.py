@@ -1,0 +1,1 @@
+"""Throughput benchmarks: `python -m mjx_graphrl.benchmarks <name> [options]` (see `--help`)."""

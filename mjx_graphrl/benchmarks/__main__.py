@@ -1,0 +1,26 @@
+"""`python -m mjx_graphrl.benchmarks <name> [options]`: run one benchmark (each has its own --help)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> module with a `main(argv)`.
+BENCHMARKS = {
+  "consensus": "mjx_graphrl.benchmarks.consensus",
+}
+
+
+def main(argv: list[str]) -> int:
+  if not argv or argv[0] in ("-h", "--help"):
+    print(f"usage: python -m mjx_graphrl.benchmarks {{{','.join(BENCHMARKS)}}} [options]")
+    return 0 if argv else 2
+  name = argv[0]
+  if name not in BENCHMARKS:
+    print(f"error: unknown benchmark '{name}'; valid choices: {', '.join(BENCHMARKS)}", file=sys.stderr)
+    return 2
+  return importlib.import_module(BENCHMARKS[name]).main(argv[1:]) or 0
+
+
+if __name__ == "__main__":
+  sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,86 @@
+"""Shared benchmark plumbing: what machine this is, steady-state timing, JSON lines and tables."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+
+
+def machine_info() -> dict[str, Any]:
+  """Card and library versions, stamped on every result."""
+  versions = {}
+  for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "jraph"):
+    try:
+      versions[pkg] = metadata.version(pkg)
+    except metadata.PackageNotFoundError:
+      versions[pkg] = None
+  device = jax.devices()[0]
+  return {
+    "device": getattr(device, "device_kind", str(device)),
+    "platform": device.platform,
+    "num_devices": jax.device_count(),
+    "python": platform.python_version(),
+    "versions": versions,
+  }
+
+
+def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tolerance: float = 0.05,
+                max_warmup_calls: int = 400, timed_calls: int = 20) -> dict[str, float]:
+  """Time `carry = call(carry)` at steady state.
+
+  GPUs here ran the first tens of jitted calls after compilation >10x slower than later ones, so
+  calls are first made in windows of `window` until two windows' rates agree within `tolerance`
+  (or `max_warmup_calls` is reached); then `timed_calls` more are timed.
+  Returns seconds: compile (first call), warmup (all warm-up calls), per_call (steady), and the
+  calls it took to warm up.
+  """
+  t0 = time.perf_counter()
+  carry = jax.block_until_ready(call(carry))
+  compile_s = time.perf_counter() - t0
+  warm_t0, calls, last = time.perf_counter(), 0, None
+  while calls < max_warmup_calls:
+    t = time.perf_counter()
+    for _ in range(window):
+      carry = call(carry)
+    carry = jax.block_until_ready(carry)
+    per_call = (time.perf_counter() - t) / window
+    calls += window
+    if last is not None and abs(per_call - last) <= tolerance * last:
+      break
+    last = per_call
+  warmup_s = time.perf_counter() - warm_t0
+  t = time.perf_counter()
+  for _ in range(timed_calls):
+    carry = call(carry)
+  jax.block_until_ready(carry)
+  steady = (time.perf_counter() - t) / timed_calls
+  return {"compile_s": compile_s, "warmup_s": warmup_s, "warmup_calls": calls, "per_call_s": steady}
+
+
+def write_jsonl(rows: list[dict], path: str | Path | None) -> None:
+  """Print each row as a JSON line, and append them to `path` when given."""
+  lines = [json.dumps(row, sort_keys=True) for row in rows]
+  for line in lines:
+    print(line)
+  if path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as f:
+      f.write("\n".join(lines) + "\n")
+
+
+def format_table(rows: list[dict], columns: list[tuple[str, str]]) -> str:
+  """A markdown table of `rows` with (key, header) columns; floats get 3 significant digits."""
+  def fmt(v):
+    if isinstance(v, float):
+      return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.3e}"
+    return str(v)
+  out = ["| " + " | ".join(h for _, h in columns) + " |", "|" + "---|" * len(columns)]
+  out += ["| " + " | ".join(fmt(r.get(k)) for k, _ in columns) + " |" for r in rows]
+  return "\n".join(out)

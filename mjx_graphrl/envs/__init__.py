@@ -1,0 +1,35 @@
+"""Environment registry: `make_env(name, **overrides)` builds any registered env.
+
+Entries name a module and a factory so that `import mjx_graphrl.envs` stays light: the swarm never
+imports MuJoCo, and a creature imports it only when made.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from mjx_graphrl.envs.base import Env, State
+from mjx_graphrl.errors import ConfigError
+
+# name -> (module, factory, fixed keyword arguments). The factory takes the overrides as keywords.
+ENVS: dict[str, tuple[str, str, dict]] = {
+  "consensus": ("mjx_graphrl.envs.consensus", "make_consensus_env", {}),
+}
+
+
+def env_names() -> list[str]:
+  return sorted(ENVS)
+
+
+def make_env(name: str, **overrides) -> Env:
+  """Build a registered env; `overrides` replace fields of its config (see that env's config class).
+
+  Raises ConfigError (one line) for an unknown name or a bad value, before anything is traced.
+  """
+  if name not in ENVS:
+    raise ConfigError(f"unknown env '{name}'; valid choices: {', '.join(env_names())}")
+  module, factory, fixed = ENVS[name]
+  return getattr(importlib.import_module(module), factory)(**{**fixed, **overrides})
+
+
+__all__ = ["ENVS", "Env", "State", "env_names", "make_env"]

@@ -1,0 +1,59 @@
+"""Env wrappers. `AutoReset` starts a fresh episode (new key, new random graph) wherever one ended."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from mjx_graphrl.envs.base import Env, State
+
+
+def select(mask: jax.Array, on_true, on_false):
+  """Leafwise `where(mask, on_true, on_false)`, broadcasting a scalar mask over each leaf."""
+  def pick(a, b):
+    return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+  return jax.tree_util.tree_map(pick, on_true, on_false)
+
+
+class AutoReset(Env):
+  """Wraps a single env: `step` returns the reset state (with fresh key) where `done`.
+
+  reward, done and metrics stay those of the step that ended the episode, as in Brax, so that the
+  terminal transition is learned from and logged; obs, pipeline_state and info are the new episode's.
+  A true reset (not a stored first state) keeps random topologies and initial states varied.
+  """
+
+  def __init__(self, env: Env):
+    self.env = env
+
+  def __getattr__(self, name):
+    return getattr(self.env, name)
+
+  @property
+  def unwrapped(self) -> Env:
+    return self.env.unwrapped
+
+  @property
+  def action_size(self) -> int:
+    return self.env.action_size
+
+  @property
+  def observation_size(self) -> int:
+    return self.env.observation_size
+
+  @property
+  def has_expert(self) -> bool:
+    return self.env.has_expert
+
+  def reset(self, key: jax.Array) -> State:
+    return self.env.reset(key)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    state = self.env.step(state, action)
+    fresh = self.env.reset(state.info["rng"])
+    done = state.done > 0
+    return state.replace(
+      pipeline_state=select(done, fresh.pipeline_state, state.pipeline_state),
+      obs=select(done, fresh.obs, state.obs),
+      info=select(done, fresh.info, {**state.info, "rng": fresh.info["rng"]}),
+    )

@@ -1,0 +1,1 @@
+"""Graphs: swarm communication topologies (`topologies`) and connectivity helpers."""

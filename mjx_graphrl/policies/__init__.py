@@ -1,0 +1,29 @@
+"""Policy registry: `make_policy(name, env, **overrides)` builds a `Policy` for that env."""
+
+from __future__ import annotations
+
+import importlib
+
+from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.policies.base import Policy, PolicyOutput
+
+# name -> (module, factory); factories take (env, **overrides).
+POLICIES: dict[str, tuple[str, str]] = {
+  "consensus": ("mjx_graphrl.policies.consensus_net", "make_consensus_policy"),
+  "gcn": ("mjx_graphrl.policies.gcn", "make_gcn_policy"),
+}
+
+
+def policy_names() -> list[str]:
+  return sorted(POLICIES)
+
+
+def make_policy(name: str, env, **overrides) -> Policy:
+  """Build policy `name` for `env`; ConfigError (one line) for an unknown name or bad value."""
+  if name not in POLICIES:
+    raise ConfigError(f"unknown policy '{name}'; valid choices: {', '.join(policy_names())}")
+  module, factory = POLICIES[name]
+  return getattr(importlib.import_module(module), factory)(env, **overrides)
+
+
+__all__ = ["POLICIES", "Policy", "PolicyOutput", "make_policy", "policy_names"]
