@@ -1,0 +1,1 @@
+"""Training algorithms: `imitation` (behavioural cloning, DAgger) and, later, `ppo`."""

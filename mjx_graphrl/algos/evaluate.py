@@ -1,0 +1,97 @@
+"""Deterministic evaluation rollouts, and the swarm's expert-vs-policy consensus table."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.envs.base import Env, State
+from mjx_graphrl.policies import make_policy
+
+
+def rollout(env: Env, act: Callable[[State], jax.Array], key: jax.Array, num_envs: int, steps: int):
+  """Run `num_envs` episodes of `steps` steps without auto-reset.
+
+  act(batched_state) -> batched actions. Returns metrics with a leading time axis [steps + 1, B]
+  (index 0 is the reset state) and the final batched state.
+  """
+  states = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+
+  def step(s, _):
+    s = jax.vmap(env.step)(s, act(s))
+    return s, s.metrics
+
+  final, metrics = jax.lax.scan(step, states, None, length=steps)
+  metrics = jax.tree_util.tree_map(lambda first, rest: jnp.concatenate([first[None], rest]),
+                                   states.metrics, metrics)
+  return metrics, final
+
+
+def policy_actor(policy, params) -> Callable[[State], jax.Array]:
+  """The deterministic (mean) action of a stateless policy, batched over envs."""
+  def act(s: State) -> jax.Array:
+    _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, s.obs, ())
+    return out.mean
+  return act
+
+
+def _summary(consensus_time: np.ndarray) -> tuple[float, float]:
+  """(mean consensus time over episodes that reached consensus, fraction that reached it)."""
+  reached = consensus_time >= 0
+  mean = float(consensus_time[reached].mean()) if reached.any() else math.nan
+  return mean, float(reached.mean())
+
+
+def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy_overrides: dict[str, Any],
+                         params, topologies, sizes, num_envs: int, steps: int, key: jax.Array):
+  """Expert and policy on every (topology, N): the same initial states and graphs for both.
+
+  Returns (rows, curves): rows are dicts for the table; curves[(topology, N)] holds the mean
+  disagreement over episodes vs time for "expert" and "policy" [steps + 1], and "time" [steps + 1].
+  """
+  rows, curves = [], {}
+  for n in sizes:
+    for topology in topologies:
+      env = make_env("consensus", **{**env_overrides, "num_robots": n, "topology": topology,
+                                     "episode_length": steps})
+      policy = make_policy(policy_name, env, **policy_overrides)
+
+      @jax.jit
+      def both(k):
+        expert, _ = rollout(env, jax.vmap(env.expert_action), k, num_envs, steps)
+        learned, _ = rollout(env, policy_actor(policy, params), k, num_envs, steps)
+        return expert, learned
+
+      expert, learned = jax.device_get(both(key))
+      e_time, e_frac = _summary(expert["consensus_time"][-1])
+      p_time, p_frac = _summary(learned["consensus_time"][-1])
+      rows.append({
+        "topology": topology, "N": n,
+        "expert_consensus_time": e_time, "policy_consensus_time": p_time,
+        "expert_reached": e_frac, "policy_reached": p_frac,
+        "expert_final_disagreement": float(expert["disagreement"][-1].mean()),
+        "policy_final_disagreement": float(learned["disagreement"][-1].mean()),
+      })
+      curves[(topology, n)] = {
+        "time": np.arange(steps + 1) * env.dt,
+        "expert": expert["disagreement"].mean(axis=1), "policy": learned["disagreement"].mean(axis=1),
+      }
+  return rows, curves
+
+
+def format_consensus_table(rows: list[dict]) -> str:
+  """Markdown table: times in seconds ('-' where no episode reached consensus in the horizon)."""
+  def t(value, frac):
+    return "-" if math.isnan(value) else f"{value:.2f} ({frac:.0%})"
+  lines = ["| topology | N | expert consensus time [s] (reached) | policy consensus time [s] (reached) "
+           "| expert final disagreement | policy final disagreement |", "|---|---|---|---|---|---|"]
+  for r in rows:
+    lines.append(f"| {r['topology']} | {r['N']} | {t(r['expert_consensus_time'], r['expert_reached'])} "
+                 f"| {t(r['policy_consensus_time'], r['policy_reached'])} "
+                 f"| {r['expert_final_disagreement']:.2e} | {r['policy_final_disagreement']:.2e} |")
+  return "\n".join(lines)

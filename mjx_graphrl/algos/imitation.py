@@ -1,0 +1,290 @@
+"""Behavioural cloning and DAgger from an env's expert (seed 000), as one jittable function.
+
+`make_imitation(config, env, policy)` returns `init(key)`, `update(state)` (one iteration) and
+`train(key)` (all iterations in one `lax.scan`; `jax.vmap(train)` trains several seeds at once).
+One iteration:
+  1. roll out `num_envs` envs for `rollout_length` steps, executing the expert's action with
+     probability beta (BC: beta = 1 always; DAgger: beta = beta_start * beta_decay^i) and the
+     learner's otherwise, and label every visited state with the expert's action;
+  2. write those transitions into a fixed-size on-device ring buffer (the DAgger aggregate);
+  3. take `sgd_steps` Adam steps on the mean squared error to the expert on buffer minibatches.
+An update whose loss or gradients are not finite is skipped and counted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from mjx_graphrl.config import check
+from mjx_graphrl.envs.base import Env, State
+from mjx_graphrl.envs.wrappers import AutoReset
+from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.policies.base import Policy
+
+MODES = ("dagger", "bc")
+
+
+@dataclasses.dataclass(frozen=True)
+class ImitationConfig:
+  """Settings of `algo=imitation`."""
+
+  mode: str = "dagger"
+  """dagger (roll out a beta-mixture of expert and learner) or bc (expert only)."""
+  num_envs: int = 64
+  """Envs stepped in parallel while collecting."""
+  rollout_length: int = 50
+  """Env steps per env per iteration."""
+  num_iterations: int = 100
+  """Collect-then-fit iterations."""
+  sgd_steps: int = 20
+  """Gradient steps per iteration."""
+  batch_size: int = 256
+  """Transitions per gradient step."""
+  buffer_size: int = 50_000
+  """Transitions kept on device; the oldest are overwritten."""
+  learning_rate: float = 1e-3
+  """Adam step size."""
+  max_grad_norm: float = 1.0
+  """Global gradient-norm clip."""
+  beta_start: float = 1.0
+  """DAgger: probability of executing the expert's action at iteration 0."""
+  beta_decay: float = 0.9
+  """DAgger: beta is multiplied by this every iteration."""
+  beta_min: float = 0.0
+  """DAgger: beta never drops below this."""
+  iterations_per_chunk: int = 10
+  """Iterations per jitted call of the outer loop (between progress updates and checkpoints)."""
+  eval_topologies: tuple[str, ...] = ("complete", "cycle", "line", "random", "weak", "disk")
+  """Topologies of the final evaluation table."""
+  eval_sizes: tuple[int, ...] = (6, 20, 100)
+  """Swarm sizes of the final evaluation table."""
+  eval_envs: int = 16
+  """Episodes per (topology, size) in the final evaluation."""
+  eval_steps: int = 1000
+  """Steps per evaluation episode."""
+
+  def __post_init__(self):
+    check(self.mode in MODES, f"imitation: unknown mode '{self.mode}'; valid choices: {', '.join(MODES)}")
+    for name in ("num_envs", "rollout_length", "num_iterations", "sgd_steps", "batch_size", "buffer_size",
+                 "iterations_per_chunk", "eval_envs", "eval_steps"):
+      value = getattr(self, name)
+      check(isinstance(value, int) and value >= 1, f"imitation: {name} must be an integer >= 1, got {value}")
+    check(self.learning_rate > 0, f"imitation: learning_rate must be > 0, got {self.learning_rate}")
+    check(self.max_grad_norm > 0, f"imitation: max_grad_norm must be > 0, got {self.max_grad_norm}")
+    check(0 <= self.beta_min <= self.beta_start <= 1, "imitation: need 0 <= beta_min <= beta_start <= 1")
+    check(0 < self.beta_decay <= 1, f"imitation: beta_decay must be in (0, 1], got {self.beta_decay}")
+    check(self.buffer_size >= self.num_envs * self.rollout_length,
+          "imitation: buffer_size must hold at least one iteration's transitions (num_envs * rollout_length)")
+
+
+class Transition(NamedTuple):
+  """One env step as stored: obs (the env's obs pytree) and the expert's flat action [A]."""
+
+  obs: Any
+  expert: jax.Array
+
+
+@struct.dataclass
+class Buffer:
+  """Ring buffer of transitions: every leaf of `data` is [C, ...]; `size` and `pointer` are int32."""
+
+  data: Transition
+  size: jax.Array
+  pointer: jax.Array
+
+
+@struct.dataclass
+class ImitationState:
+  params: Any
+  opt_state: Any
+  env_state: State       # batched [num_envs]
+  buffer: Buffer
+  key: jax.Array
+  iteration: jax.Array   # int32
+  skipped: jax.Array     # int32: updates skipped for non-finite loss or gradients
+
+
+def beta_schedule(config: ImitationConfig, iteration: jax.Array) -> jax.Array:
+  """Probability of executing the expert's action at `iteration`."""
+  if config.mode == "bc":
+    return jnp.ones(())
+  beta = config.beta_start * config.beta_decay ** iteration.astype(jnp.float32)
+  return jnp.maximum(beta, config.beta_min)
+
+
+def imitation_loss(policy: Policy, params, batch: Transition) -> jax.Array:
+  """Mean squared error between the policy's action means and the expert's, over a batch [M]."""
+  _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, batch.obs, ())
+  return jnp.mean((out.mean - batch.expert) ** 2)
+
+
+def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
+  """Returns (init, update, train): init(key) -> state, update(state) -> (state, metrics),
+  train(key) -> (state, metrics stacked over iterations [num_iterations])."""
+  if not getattr(env, "has_expert", False):
+    raise ConfigError("algo=imitation needs an env with an expert controller (env=consensus); use algo=ppo")
+  if policy.recurrent:
+    raise ConfigError(f"algo=imitation trains stateless policies; policy={policy.name} is recurrent (use algo=ppo)")
+  env = AutoReset(env)
+  batched_reset, batched_step = jax.vmap(env.reset), jax.vmap(env.step)
+  batched_expert = jax.vmap(env.expert_action)
+  optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.learning_rate))
+  num_new = config.num_envs * config.rollout_length
+
+  def init(key: jax.Array) -> ImitationState:
+    key, k_env, k_params = jax.random.split(key, 3)
+    env_state = batched_reset(jax.random.split(k_env, config.num_envs))
+    one_obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
+    params = policy.init(k_params, one_obs)
+    example = Transition(one_obs, jnp.zeros((env.action_size,)))
+    data = jax.tree_util.tree_map(lambda x: jnp.zeros((config.buffer_size, *x.shape), x.dtype), example)
+    buffer = Buffer(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    zero = jnp.zeros((), jnp.int32)
+    return ImitationState(params, optimizer.init(params), env_state, buffer, key, zero, zero)
+
+  def collect(params, env_state: State, beta, key):
+    """Roll out the beta-mixture; returns (env_state, transitions [T, B], disagreement [T, B])."""
+    def step(carry, k):
+      s = carry
+      expert = batched_expert(s).reshape(config.num_envs, -1)
+      _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, s.obs, ())
+      use_expert = jax.random.bernoulli(k, beta, (config.num_envs, 1))
+      action = jnp.where(use_expert, expert, out.mean)
+      nxt = batched_step(s, action)
+      return nxt, (Transition(s.obs, expert), nxt.metrics["disagreement"])
+    return jax.lax.scan(step, env_state, jax.random.split(key, config.rollout_length))
+
+  def insert(buffer: Buffer, transitions: Transition) -> Buffer:
+    flat = jax.tree_util.tree_map(lambda x: x.reshape(num_new, *x.shape[2:]), transitions)
+    idx = (buffer.pointer + jnp.arange(num_new)) % config.buffer_size
+    data = jax.tree_util.tree_map(lambda d, x: d.at[idx].set(x), buffer.data, flat)
+    return Buffer(data, jnp.minimum(buffer.size + num_new, config.buffer_size),
+                  (buffer.pointer + num_new) % config.buffer_size)
+
+  def fit(params, opt_state, buffer: Buffer, key):
+    def sgd_step(carry, k):
+      params, opt_state, skipped = carry
+      idx = jax.random.randint(k, (config.batch_size,), 0, buffer.size)
+      batch = jax.tree_util.tree_map(lambda d: d[idx], buffer.data)
+      loss, grads = jax.value_and_grad(lambda p: imitation_loss(policy, p, batch))(params)
+      updates, new_opt = optimizer.update(grads, opt_state, params)
+      new_params = optax.apply_updates(params, updates)
+      finite = jnp.isfinite(loss) & jnp.all(jnp.array(
+        [jnp.all(jnp.isfinite(g)) for g in jax.tree_util.tree_leaves(grads)]))
+      keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
+      return (keep(new_params, params), keep(new_opt, opt_state), skipped + (~finite)), loss
+    (params, opt_state, skipped), losses = jax.lax.scan(
+      sgd_step, (params, opt_state, jnp.zeros((), jnp.int32)), jax.random.split(key, config.sgd_steps))
+    return params, opt_state, skipped, losses
+
+  def update(state: ImitationState):
+    key, k_collect, k_fit = jax.random.split(state.key, 3)
+    beta = beta_schedule(config, state.iteration)
+    env_state, (transitions, dis) = collect(state.params, state.env_state, beta, k_collect)
+    buffer = insert(state.buffer, transitions)
+    params, opt_state, skipped, losses = fit(state.params, state.opt_state, buffer, k_fit)
+    new = ImitationState(params, opt_state, env_state, buffer, key, state.iteration + 1,
+                         state.skipped + skipped)
+    metrics = {"iteration": new.iteration, "loss": jnp.mean(losses), "final_loss": losses[-1],
+               "beta": beta, "rollout_disagreement": jnp.mean(dis), "buffer_size": buffer.size,
+               "skipped_updates": new.skipped}
+    return new, metrics
+
+  def train(key: jax.Array):
+    state = init(key)
+    return jax.lax.scan(lambda s, _: update(s), state, None, length=config.num_iterations)
+
+  return init, update, train
+
+
+# ---------------------------------------------------------------------------------------------------
+# The impure outer loop: jitted chunks of iterations, progress bar, metrics.csv, checkpoint, evaluation.
+# ---------------------------------------------------------------------------------------------------
+
+def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str,
+                  policy_overrides: dict, config: ImitationConfig) -> dict:
+  """Train by imitation, evaluate expert vs policy on every topology and size, write the run dir.
+
+  Writes metrics.csv, checkpoints/<iteration>/, eval.md, eval.csv, consensus.png and loss.png under
+  run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics}. Ctrl-C stops
+  after the chunk in flight, saves a checkpoint and still evaluates what was learned.
+  """
+  import csv
+  import time
+  from pathlib import Path
+
+  from tqdm.auto import tqdm
+
+  from mjx_graphrl import checkpoint, plots
+  from mjx_graphrl.algos.evaluate import consensus_evaluation, format_consensus_table
+  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.logger import CsvLogger, unstack
+  from mjx_graphrl.policies import make_policy
+
+  run_dir = Path(run_dir)
+  run_dir.mkdir(parents=True, exist_ok=True)
+  env = make_env(env_name, **env_overrides)
+  policy = make_policy(policy_name, env, **policy_overrides)
+  init, update, _ = make_imitation(config, env, policy)
+
+  def chunk(state, length: int):
+    return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
+
+  chunk = jax.jit(chunk, static_argnums=1)
+  state = jax.jit(init)(jax.random.PRNGKey(seed))
+  logger = CsvLogger(run_dir / "metrics.csv")
+  steps_per_iteration = config.num_envs * config.rollout_length
+  history, last, t0 = [], {}, time.perf_counter()
+  bar = tqdm(total=config.num_iterations, desc=f"imitation ({config.mode}) {policy_name}", unit="it")
+  interrupted = False
+  try:
+    while int(state.iteration) < config.num_iterations:
+      length = min(config.iterations_per_chunk, config.num_iterations - int(state.iteration))
+      state, metrics = chunk(state, length)
+      rows = unstack(jax.device_get(metrics))
+      elapsed = time.perf_counter() - t0
+      for row in rows:
+        row["env_steps"] = row["iteration"] * steps_per_iteration
+        row["wall_s"] = elapsed
+      logger.write(rows)
+      history += rows
+      last = rows[-1]
+      bar.update(length)
+      bar.set_postfix(loss=f"{last['loss']:.2e}", beta=f"{last['beta']:.2f}",
+                      steps_s=f"{last['env_steps'] / elapsed:.3g}")
+  except KeyboardInterrupt:
+    interrupted = True
+    print("\ninterrupted: saving a checkpoint", flush=True)
+  finally:
+    bar.close()
+    checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
+
+  if history:
+    plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],
+                      run_dir / "loss.png", "imitation loss (MSE to expert)", log=True)
+  base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
+  print(f"evaluating expert vs {policy_name} on {len(config.eval_topologies)} topologies x "
+        f"N in {list(config.eval_sizes)} ...", flush=True)
+  rows, curves = consensus_evaluation(base_env, policy_name, policy_overrides, state.params,
+                                      config.eval_topologies, config.eval_sizes, config.eval_envs,
+                                      config.eval_steps, jax.random.PRNGKey(seed + 1))
+  table = format_consensus_table(rows)
+  (run_dir / "eval.md").write_text(table + "\n")
+  with (run_dir / "eval.csv").open("w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+  plots.plot_consensus_curves(curves, run_dir / "consensus.png",
+                              f"{policy_name} ({config.mode}) trained on N={env.num_robots}")
+  print(table)
+  status = "interrupted" if interrupted else "done"
+  print(f"{status}: {int(state.iteration)} iterations, {int(state.iteration) * steps_per_iteration} env steps, "
+        f"final loss {last.get('loss', float('nan')):.3e}, skipped updates {int(state.skipped)}, "
+        f"{time.perf_counter() - t0:.0f} s; run dir {run_dir}")
+  return {"rows": rows, "metrics": last, "interrupted": interrupted}

@@ -1,0 +1,42 @@
+"""metrics.csv writing for run directories."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+
+class CsvLogger:
+  """Appends rows of scalar metrics to a CSV; the first row fixes the columns."""
+
+  def __init__(self, path: str | Path):
+    self.path = Path(path)
+    self._columns: list[str] | None = None
+
+  def write(self, rows: list[dict]) -> None:
+    if not rows:
+      return
+    if self._columns is None:
+      self._columns = list(rows[0])
+      with self.path.open("w", newline="") as f:
+        csv.writer(f).writerow(self._columns)
+    with self.path.open("a", newline="") as f:
+      writer = csv.writer(f)
+      for row in rows:
+        writer.writerow([_scalar(row.get(c)) for c in self._columns])
+
+
+def _scalar(v):
+  if v is None:
+    return ""
+  v = np.asarray(v)
+  return v.item() if v.size == 1 else v.tolist()
+
+
+def unstack(metrics: dict) -> list[dict]:
+  """{name: [T] array} -> T rows of {name: scalar}."""
+  arrays = {k: np.asarray(v) for k, v in metrics.items()}
+  length = len(next(iter(arrays.values())))
+  return [{k: v[i].item() for k, v in arrays.items()} for i in range(length)]

@@ -1,0 +1,57 @@
+"""train.py as a user runs it: a tiny default run end to end, and one-line errors for bad input."""
+
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8", "algo.rollout_length=10",
+        "algo.buffer_size=400", "algo.sgd_steps=2", "algo.batch_size=16", "algo.eval_sizes=[6,20]",
+        "algo.eval_topologies=[complete,weak]", "algo.eval_envs=2", "algo.eval_steps=20"]
+
+
+def train(*args, timeout=300):
+  return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
+                        timeout=timeout, cwd=ROOT)
+
+
+def test_default_run_writes_the_run_directory(tmp_path):
+  run_dir = tmp_path / "run"
+  result = train(*TINY, f"run_dir={run_dir}")
+  assert result.returncode == 0, result.stderr[-3000:]
+  for name in ("config.yaml", "metrics.csv", "eval.md", "eval.csv", "consensus.png", "loss.png"):
+    assert (run_dir / name).is_file(), name
+  rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
+  assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+  assert (run_dir / "checkpoints" / "4").is_dir()
+  assert (run_dir / "consensus.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  assert "name: consensus" in (run_dir / "config.yaml").read_text()
+  eval_rows = list(csv.DictReader((run_dir / "eval.csv").open()))
+  assert {(r["topology"], r["N"]) for r in eval_rows} == {(t, n) for t in ("complete", "weak") for n in ("6", "20")}
+  assert "| complete | 20 |" in result.stdout and "done: 4 iterations" in result.stdout
+
+
+@pytest.mark.parametrize("arg,expected", [
+  ("env=swarm", "error: unknown env 'swarm'; valid choices: consensus"),
+  ("policy=transformer", "error: unknown policy 'transformer'; valid choices: "),
+  ("algo=sac", "error: unknown algo 'sac'; valid choices: "),
+])
+def test_unknown_group_names_exit_2_with_one_line(arg, expected):
+  result = train(arg, timeout=60)
+  assert result.returncode == 2
+  assert result.stderr.strip().count("\n") == 0 and result.stderr.startswith(expected), result.stderr
+
+
+@pytest.mark.parametrize("arg,expected", [
+  ("env.num_robots=1", "error: consensus: num_robots must be an integer >= 2, got 1"),
+  ("env.topology=star", "error: consensus: unknown topology 'star'; valid choices: complete, cycle"),
+])
+def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
+  result = train(arg, timeout=120)
+  assert result.returncode == 2
+  assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
+  assert result.stderr.startswith(expected), result.stderr
+  assert "Traceback" not in result.stderr + result.stdout

@@ -1,0 +1,136 @@
+"""Behavioural cloning and DAgger: they learn consensus, are deterministic, vmap over seeds,
+skip non-finite updates and refuse envs without an expert."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_graphrl import ConfigError, checkpoint
+from mjx_graphrl.algos.evaluate import consensus_evaluation
+from mjx_graphrl.algos.imitation import Buffer, ImitationConfig, beta_schedule, make_imitation
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.envs.consensus import ConsensusEnv
+from mjx_graphrl.policies import make_policy
+
+TRAIN_TOPOLOGIES = ("complete", "cycle", "line", "random")
+SMALL = dict(num_envs=16, rollout_length=25, num_iterations=30, sgd_steps=10, batch_size=128,
+             buffer_size=4000, beta_decay=0.8)
+
+
+def train(mode, policy_name, seed=0, **overrides):
+  env = make_env("consensus", num_robots=6, topology=TRAIN_TOPOLOGIES)
+  policy = make_policy(policy_name, env)
+  config = ImitationConfig(mode=mode, **{**SMALL, **overrides})
+  _, _, train_fn = make_imitation(config, env, policy)
+  state, metrics = jax.jit(train_fn)(jax.random.PRNGKey(seed))
+  return state, metrics
+
+
+@pytest.mark.parametrize("mode,policy_name", [("bc", "gcn"), ("dagger", "gcn"), ("dagger", "consensus"),
+                                              ("bc", "consensus")])
+def test_learned_policy_reaches_consensus_like_the_expert(mode, policy_name):
+  state, metrics = train(mode, policy_name)
+  assert float(metrics["loss"][-1]) < 0.05 * float(metrics["loss"][0])
+  # eps = 5% so that even the slow line graph (lambda_2 = 0.27) converges within the 15 s horizon.
+  rows, _ = consensus_evaluation({"consensus_eps": 0.05}, policy_name, {}, state.params,
+                                 ("complete", "cycle", "line"), (6,), 8, 1500, jax.random.PRNGKey(7))
+  for row in rows:
+    assert row["expert_reached"] == 1.0, row
+    assert row["policy_reached"] == 1.0, row
+    assert row["policy_consensus_time"] <= 1.25 * row["expert_consensus_time"], row
+
+
+def test_same_seed_same_metrics_and_vmap_over_seeds():
+  env = make_env("consensus", num_robots=5, topology=("cycle", "random"))
+  policy = make_policy("gcn", env, hidden_size=16)
+  config = ImitationConfig(**{**SMALL, "num_iterations": 3})
+  _, _, train_fn = make_imitation(config, env, policy)
+  train_fn = jax.jit(train_fn)
+  _, m1 = train_fn(jax.random.PRNGKey(0))
+  _, m2 = train_fn(jax.random.PRNGKey(0))
+  _, m3 = train_fn(jax.random.PRNGKey(1))
+  for k in m1:
+    np.testing.assert_array_equal(np.asarray(m1[k]), np.asarray(m2[k]))
+  assert not np.array_equal(np.asarray(m1["loss"]), np.asarray(m3["loss"]))
+  _, mv = jax.jit(jax.vmap(train_fn))(jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)]))
+  np.testing.assert_allclose(np.asarray(mv["loss"][0]), np.asarray(m1["loss"]), rtol=1e-4)
+  np.testing.assert_allclose(np.asarray(mv["loss"][1]), np.asarray(m3["loss"]), rtol=1e-4)
+
+
+def test_beta_schedule():
+  bc = ImitationConfig(mode="bc")
+  dagger = ImitationConfig(mode="dagger", beta_start=0.8, beta_decay=0.5, beta_min=0.1)
+  assert float(beta_schedule(bc, jnp.array(5))) == 1.0
+  got = [float(beta_schedule(dagger, jnp.array(i))) for i in range(5)]
+  np.testing.assert_allclose(got, [0.8, 0.4, 0.2, 0.1, 0.1])
+
+
+def test_dagger_buffer_aggregates_and_wraps():
+  env = make_env("consensus", num_robots=4)
+  policy = make_policy("consensus", env)
+  config = ImitationConfig(num_envs=4, rollout_length=5, buffer_size=30, sgd_steps=1, batch_size=8)
+  init, update, _ = make_imitation(config, env, policy)
+  state, update = init(jax.random.PRNGKey(0)), jax.jit(update)
+  sizes, pointers = [], []
+  for _ in range(3):
+    state, _ = update(state)
+    buffer: Buffer = state.buffer
+    sizes.append(int(buffer.size))
+    pointers.append(int(buffer.pointer))
+  assert sizes == [20, 30, 30] and pointers == [20, 10, 0]
+  # Every stored label is the expert's action for the stored observation.
+  np.testing.assert_allclose(np.asarray(buffer.data.expert),
+                             env.gain * np.asarray(buffer.data.obs["nodes"]).reshape(30, -1), rtol=1e-5, atol=1e-6)
+
+
+class NaNExpert(ConsensusEnv):
+  def expert_action(self, state):
+    return jnp.full((self.num_robots, 2), jnp.nan)
+
+
+def test_non_finite_updates_are_skipped_and_params_stay_finite():
+  env = NaNExpert(make_env("consensus", num_robots=4).config)
+  policy = make_policy("gcn", env, hidden_size=8)
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=3, batch_size=4, mode="bc")
+  init, update, _ = make_imitation(config, env, policy)
+  state = init(jax.random.PRNGKey(0))
+  new, metrics = jax.jit(update)(state)
+  assert int(metrics["skipped_updates"]) == 3
+  for a, b in zip(jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(new.params)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_imitation_needs_an_expert():
+  class NoExpert:
+    has_expert = False
+
+  env = make_env("consensus", num_robots=4)
+  with pytest.raises(ConfigError, match="needs an env with an expert"):
+    make_imitation(ImitationConfig(), NoExpert(), make_policy("gcn", env))
+
+
+def test_bad_imitation_values():
+  with pytest.raises(ConfigError, match="unknown mode 'gail'"):
+    ImitationConfig(mode="gail")
+  with pytest.raises(ConfigError, match="batch_size must be an integer >= 1"):
+    ImitationConfig(batch_size=0)
+  with pytest.raises(ConfigError, match="buffer_size must hold"):
+    ImitationConfig(num_envs=64, rollout_length=50, buffer_size=100)
+
+
+def test_checkpoint_round_trip(tmp_path):
+  env = make_env("consensus", num_robots=4)
+  init, update, _ = make_imitation(ImitationConfig(num_envs=2, rollout_length=3, buffer_size=6, batch_size=2,
+                                                   sgd_steps=1), env, make_policy("consensus", env))
+  update = jax.jit(update)
+  state, _ = update(init(jax.random.PRNGKey(0)))
+  path = checkpoint.save(tmp_path, int(state.iteration), state)
+  assert checkpoint.latest(tmp_path) == path
+  restored = checkpoint.restore(path, state)
+  for a, b in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(restored)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  # The restored state continues exactly like the original.
+  _, m_a = update(state)
+  _, m_b = update(restored)
+  assert float(m_a["loss"]) == float(m_b["loss"])
