@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import ROOT
 
 TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8", "algo.rollout_length=10",
@@ -15,7 +14,7 @@ TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8
 
 def train(*args, timeout=300):
   return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
-                        timeout=timeout, cwd=ROOT)
+                        timeout=timeout, cwd=ROOT, check=False)
 
 
 def test_default_run_writes_the_run_directory(tmp_path):

@@ -14,8 +14,8 @@ from mjx_graphrl.envs.consensus import ConsensusEnv
 from mjx_graphrl.policies import make_policy
 
 TRAIN_TOPOLOGIES = ("complete", "cycle", "line", "random")
-SMALL = dict(num_envs=16, rollout_length=25, num_iterations=30, sgd_steps=10, batch_size=128,
-             buffer_size=4000, beta_decay=0.8)
+SMALL = {"num_envs": 16, "rollout_length": 25, "num_iterations": 30, "sgd_steps": 10, "batch_size": 128,
+         "buffer_size": 4000, "beta_decay": 0.8}
 
 
 def train(mode, policy_name, seed=0, **overrides):

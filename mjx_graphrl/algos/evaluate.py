@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -61,13 +62,12 @@ def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy
                                      "episode_length": steps})
       policy = make_policy(policy_name, env, **policy_overrides)
 
-      @jax.jit
-      def both(k):
+      def both(k, env=env, policy=policy):
         expert, _ = rollout(env, jax.vmap(env.expert_action), k, num_envs, steps)
         learned, _ = rollout(env, policy_actor(policy, params), k, num_envs, steps)
         return expert, learned
 
-      expert, learned = jax.device_get(both(key))
+      expert, learned = jax.device_get(jax.jit(both)(key))
       e_time, e_frac = _summary(expert["consensus_time"][-1])
       p_time, p_frac = _summary(learned["consensus_time"][-1])
       rows.append({
@@ -88,8 +88,9 @@ def format_consensus_table(rows: list[dict]) -> str:
   """Markdown table: times in seconds ('-' where no episode reached consensus in the horizon)."""
   def t(value, frac):
     return "-" if math.isnan(value) else f"{value:.2f} ({frac:.0%})"
-  lines = ["| topology | N | expert consensus time [s] (reached) | policy consensus time [s] (reached) "
-           "| expert final disagreement | policy final disagreement |", "|---|---|---|---|---|---|"]
+  header = ("| topology | N | expert consensus time [s] (reached) | policy consensus time [s] (reached) "
+            "| expert final disagreement | policy final disagreement |")
+  lines = [header, "|---|---|---|---|---|---|"]
   for r in rows:
     lines.append(f"| {r['topology']} | {r['N']} | {t(r['expert_consensus_time'], r['expert_reached'])} "
                  f"| {t(r['policy_consensus_time'], r['policy_reached'])} "

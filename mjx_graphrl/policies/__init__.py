@@ -5,12 +5,14 @@ from __future__ import annotations
 import importlib
 
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.policies.base import Policy, PolicyOutput
+from mjx_graphrl.policies.base import Policy, PolicyOutput, reset_hidden
 
 # name -> (module, factory); factories take (env, **overrides).
 POLICIES: dict[str, tuple[str, str]] = {
   "consensus": ("mjx_graphrl.policies.consensus_net", "make_consensus_policy"),
   "gcn": ("mjx_graphrl.policies.gcn", "make_gcn_policy"),
+  "mlp": ("mjx_graphrl.policies.mlp", "make_mlp_policy"),
+  "recgcn": ("mjx_graphrl.policies.recgcn", "make_recgcn_policy"),
 }
 
 
@@ -26,4 +28,4 @@ def make_policy(name: str, env, **overrides) -> Policy:
   return getattr(importlib.import_module(module), factory)(env, **overrides)
 
 
-__all__ = ["POLICIES", "Policy", "PolicyOutput", "make_policy", "policy_names"]
+__all__ = ["POLICIES", "Policy", "PolicyOutput", "make_policy", "policy_names", "reset_hidden"]

@@ -1,12 +1,17 @@
-"""What every policy returns, and how per-node outputs become the env's action vector."""
+"""What every policy returns, how per-node outputs become the env's action vector, how recurrent
+state is reset, and how an env's graph becomes the operator a graph policy applies."""
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from mjx_graphrl.graphs import chebyshev as cheb
+from mjx_graphrl.graphs import message_passing as mp
 
 
 class PolicyOutput(NamedTuple):
@@ -36,3 +41,65 @@ class Policy(NamedTuple):
 def gather_actions(node_out: jax.Array, actuator_nodes: np.ndarray, actuator_slots: np.ndarray) -> jax.Array:
   """Per-node outputs [N, S] -> actions [A]: actuator a reads node_out[actuator_nodes[a], actuator_slots[a]]."""
   return node_out[jnp.asarray(actuator_nodes), jnp.asarray(actuator_slots)]
+
+
+def reset_hidden(policy: Policy, hidden: Any, done: jax.Array) -> Any:
+  """Batched recurrent state [B, ...] -> the same, with envs where `done` [B] is set back to
+  `policy.initial_hidden()`. Stateless policies pass () through."""
+  init = policy.initial_hidden()
+
+  def reset(h, h0):
+    d = jnp.reshape(done > 0, done.shape + (1,) * (h.ndim - done.ndim))
+    return jnp.where(d, jnp.asarray(h0, h.dtype), h)
+
+  return jax.tree_util.tree_map(reset, hidden, init)
+
+
+def num_nodes(env) -> int:
+  """Nodes of an env's graph, known before any observation: `env.num_nodes` (creatures), the size of
+  a static `env.graph`, else `env.num_robots` (the swarm)."""
+  if hasattr(env, "num_nodes"):
+    return int(env.num_nodes)
+  if getattr(env, "graph", None) is not None:
+    return int(np.asarray(env.graph.n_node).sum())
+  if hasattr(env, "num_robots"):
+    return int(env.num_robots)
+  return int(np.max(env.actuator_nodes)) + 1
+
+
+def graph_propagator(env, obs, operator: str, backend: str) -> Callable[[jax.Array], jax.Array]:
+  """The graph operator of one env as a function x [N, F] -> [N, F].
+
+  operator: "gcn" (D^-1/2 (A + I) D^-1/2 x) or "cheb" (the scaled Laplacian L^ x of ChebConv).
+  backend: "dense" (an [N, N] matmul) or "segment" (gather + segment_sum over an edge list).
+  The graph comes from `obs["adjacency"]` [N, N] where it varies per env and step (the swarm), else
+  from the env's static `graph` (creatures), whose operator is then a constant of the program.
+  """
+  if "adjacency" in obs:
+    adjacency = obs["adjacency"]
+    n = adjacency.shape[-1]
+    if backend == "dense":
+      return _dense_propagator(operator, adjacency)
+    senders, receivers = mp.dense_edges(n)
+    return _segment_propagator(operator, senders, receivers, n, mp.edge_weights(adjacency, senders, receivers))
+  graph = env.graph
+  senders, receivers = mp.without_self_edges(graph.senders, graph.receivers)
+  n = int(np.asarray(graph.n_node).sum())
+  with jax.ensure_compile_time_eval():  # normalize the static graph once, while tracing
+    if backend == "dense":
+      return _dense_propagator(operator, jnp.asarray(mp.dense_adjacency(senders, receivers, n)))
+    return _segment_propagator(operator, senders, receivers, n, None)
+
+
+def _dense_propagator(operator: str, adjacency: jax.Array) -> Callable[[jax.Array], jax.Array]:
+  op = mp.gcn_normalize(adjacency) if operator == "gcn" else cheb.scaled_laplacian(adjacency)
+  return lambda x: jnp.matmul(op, x, precision=mp.HIGHEST)
+
+
+def _segment_propagator(operator: str, senders, receivers, n: int, weights) -> Callable[[jax.Array], jax.Array]:
+  s, r = jnp.asarray(senders), jnp.asarray(receivers)
+  if operator == "gcn":
+    s, r, w = mp.gcn_edges(s, r, n, weights)
+  else:
+    w = cheb.scaled_laplacian_edges(s, r, n, weights)
+  return lambda x: mp.aggregate_segment(x, s, r, w)

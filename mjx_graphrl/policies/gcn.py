@@ -1,4 +1,5 @@
-"""GCN policy: stacked Kipf & Welling graph convolutions with residual connections.
+"""GCN policy: stacked Kipf & Welling graph convolutions (jraph GraphConvolution semantics) with
+residual connections.
 
 One parameter set runs on any number of nodes: weights act per node and the graph only enters
 through aggregation, so the same params drive a 6-robot or a 100-robot swarm (or any creature).
@@ -7,17 +8,15 @@ through aggregation, so the same params drive a 6-robot or a 100-robot swarm (or
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import flax.linen as nn
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from mjx_graphrl.config import build_config, check
-from mjx_graphrl.graphs import message_passing as mp
-from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions
-from mjx_graphrl.policies.layers import LogStd, ValueHead, activation
+from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator
+from mjx_graphrl.policies.layers import PRECISION, LogStd, ValueHead, activation
 
 BACKENDS = ("dense", "segment")
 
@@ -44,11 +43,24 @@ class GCNConfig:
     activation(self.activation)
 
 
+class GraphConv(nn.Module):
+  """jraph's GraphConvolution with a Dense node update: D^-1/2 (A + I) D^-1/2 (x W + b).
+
+  x [N, F] -> [N, features]; `aggregate` applies the normalized adjacency (either backend).
+  """
+
+  features: int
+
+  @nn.compact
+  def __call__(self, x: jax.Array, aggregate: Callable[[jax.Array], jax.Array]) -> jax.Array:
+    return aggregate(nn.Dense(self.features, precision=PRECISION)(x))
+
+
 class GCN(nn.Module):
   """nodes [N, F] -> (per-node outputs [N, slots], embeddings [N, H]).
 
-  Each layer is jraph's GraphConvolution (node update, then symmetric-normalized aggregation with
-  self-edges), followed by the activation and a residual connection.
+  A Dense node encoder, then `num_layers` GraphConvs, each followed by the activation and a residual
+  connection, then a per-node linear output.
   """
 
   hidden_size: int
@@ -59,10 +71,10 @@ class GCN(nn.Module):
   @nn.compact
   def __call__(self, nodes: jax.Array, aggregate: Callable[[jax.Array], jax.Array]):
     act = activation(self.activation)
-    h = act(nn.Dense(self.hidden_size)(nodes))
+    h = act(nn.Dense(self.hidden_size, precision=PRECISION)(nodes))
     for _ in range(self.num_layers):
-      h = h + act(aggregate(nn.Dense(self.hidden_size)(h)))
-    return nn.Dense(self.slots)(h), h
+      h = h + act(GraphConv(self.hidden_size)(h, aggregate))
+    return nn.Dense(self.slots, precision=PRECISION)(h), h
 
 
 class GraphActorCritic(nn.Module):
@@ -85,29 +97,8 @@ class GraphActorCritic(nn.Module):
     return PolicyOutput(mean, log_std, value)
 
 
-def graph_aggregator(env, obs, backend: str) -> Callable[[jax.Array], jax.Array]:
-  """The aggregation function for one env's graph: from `obs["adjacency"]` where the graph changes
-  per env or per step (the swarm), else from the env's static `graph` (creatures)."""
-  if "adjacency" in obs:
-    adjacency = obs["adjacency"]
-    if backend == "dense":
-      norm = mp.gcn_normalize(adjacency)
-      return lambda x: mp.gcn_aggregate_dense(norm, x)
-    s, r = mp.dense_edges(adjacency.shape[-1])
-    w = adjacency[s, r]
-    return lambda x: mp.gcn_aggregate_segment(x, jnp.asarray(s), jnp.asarray(r), w)
-  graph = env.graph
-  senders, receivers = np.asarray(graph.senders), np.asarray(graph.receivers)
-  if backend == "dense":
-    n = int(np.asarray(graph.n_node).sum())
-    adjacency = np.zeros((n, n), np.float32)
-    adjacency[receivers, senders] = 1.0
-    norm = mp.gcn_normalize(jnp.asarray(adjacency))
-    return lambda x: mp.gcn_aggregate_dense(norm, x)
-  return lambda x: mp.gcn_aggregate_segment(x, jnp.asarray(senders), jnp.asarray(receivers))
-
-
 def make_gcn_policy(env, **overrides) -> Policy:
+  """`policy=gcn` for `env` (the swarm's `obs["adjacency"]` or a creature's static `env.graph`)."""
   cfg = build_config(GCNConfig, overrides, "gcn policy")
   nodes, slots = np.asarray(env.actuator_nodes), np.asarray(env.actuator_slots)
   module = GraphActorCritic(
@@ -117,9 +108,9 @@ def make_gcn_policy(env, **overrides) -> Policy:
     actuator_slots=tuple(int(i) for i in slots))
 
   def init(key, obs):
-    return module.init(key, obs["nodes"], graph_aggregator(env, obs, cfg.backend))
+    return module.init(key, obs["nodes"], graph_propagator(env, obs, "gcn", cfg.backend))
 
   def apply(params, obs, hidden=()) -> tuple[tuple, PolicyOutput]:
-    return hidden, module.apply(params, obs["nodes"], graph_aggregator(env, obs, cfg.backend))
+    return hidden, module.apply(params, obs["nodes"], graph_propagator(env, obs, "gcn", cfg.backend))
 
   return Policy("gcn", init, apply)

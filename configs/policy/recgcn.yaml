@@ -1,0 +1,14 @@
+# PyTorch Geometric Temporal's GConvGRU (seed 001's RecGCN) with per-node action and pooled value heads.
+name: recgcn
+hidden_size: 64
+# Chebyshev filter size K (gates see K - 1 hops). K = 6 is seed 001's setting for the 18-legged
+# creature, the only value the seed reports (its table leaves K blank for 6 and 10 legs); smaller
+# creatures may set e.g. policy.k=2, which costs about a third of the propagations.
+k: 6
+num_layers: 1
+# 0: the first cell reads raw node features (PyG-Temporal weights with in_channels = F fit it).
+encoder_size: 0
+head_sizes: [64]
+activation: tanh
+backend: dense
+log_std_init: -0.5
