@@ -1,20 +1,36 @@
-"""Checkpoints of whole training states (orbax), one directory per saved iteration."""
+"""Checkpoints of whole training states (orbax), one directory per saved step.
+
+The state is stored as its flat list of leaves (by position), skipping zero-size arrays (mjx.Data
+has some, and orbax refuses them); `restore` rebuilds the tree from a `like` state of the same
+structure, which supplies those empty leaves.
+"""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 
-def save(directory: str | Path, step: int, state: Any) -> Path:
-  """Write `state` (any pytree of arrays) to <directory>/<step>; returns that path."""
+def _stored(leaves) -> dict[str, np.ndarray]:
+  return {f"leaf_{i:05d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
+
+
+def save(directory: str | Path, step: int, state: Any, keep: int | None = None) -> Path:
+  """Write `state` (any pytree of arrays) to <directory>/<step>; returns that path. With `keep`,
+  older checkpoints beyond the newest `keep` are deleted."""
   path = Path(directory).absolute() / str(step)
   checkpointer = ocp.StandardCheckpointer()
-  checkpointer.save(path, jax.device_get(state), force=True)
+  checkpointer.save(path, _stored(jax.tree_util.tree_leaves(jax.device_get(state))), force=True)
   checkpointer.wait_until_finished()
+  if keep:
+    steps = sorted(int(p.name) for p in path.parent.glob("*") if p.name.isdigit())
+    for old in steps[:-keep]:
+      shutil.rmtree(path.parent / str(old), ignore_errors=True)
   return path
 
 
@@ -27,4 +43,8 @@ def latest(directory: str | Path) -> Path | None:
 
 def restore(path: str | Path, like: Any) -> Any:
   """Read a checkpoint back into the structure (and dtypes) of `like`."""
-  return ocp.StandardCheckpointer().restore(Path(path).absolute(), jax.device_get(like))
+  leaves, treedef = jax.tree_util.tree_flatten(jax.device_get(like))
+  stored = ocp.StandardCheckpointer().restore(Path(path).absolute(), _stored(leaves))
+  restored = [stored.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]
+  return jax.tree_util.tree_unflatten(treedef, [np.asarray(r, dtype=np.asarray(x).dtype)
+                                                for r, x in zip(restored, leaves)])

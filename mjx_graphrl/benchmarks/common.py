@@ -32,12 +32,14 @@ def machine_info() -> dict[str, Any]:
 
 
 def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tolerance: float = 0.05,
-                max_warmup_calls: int = 400, timed_calls: int = 20) -> dict[str, float]:
+                min_warmup_calls: int = 50, max_warmup_calls: int = 400,
+                timed_calls: int = 20) -> dict[str, float]:
   """Time `carry = call(carry)` at steady state.
 
   GPUs here ran the first tens of jitted calls after compilation >10x slower than later ones, so
-  calls are first made in windows of `window` until two windows' rates agree within `tolerance`
-  (or `max_warmup_calls` is reached); then `timed_calls` more are timed.
+  calls are first made in windows of `window`, at least `min_warmup_calls` of them (two slow windows
+  early on can agree with each other), until two windows' rates agree within `tolerance` (or
+  `max_warmup_calls` is reached); then `timed_calls` more are timed.
   Returns seconds: compile (first call), warmup (all warm-up calls), per_call (steady), and the
   calls it took to warm up.
   """
@@ -52,7 +54,7 @@ def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tol
     carry = jax.block_until_ready(carry)
     per_call = (time.perf_counter() - t) / window
     calls += window
-    if last is not None and abs(per_call - last) <= tolerance * last:
+    if calls >= min_warmup_calls and last is not None and abs(per_call - last) <= tolerance * last:
       break
     last = per_call
   warmup_s = time.perf_counter() - warm_t0

@@ -1,0 +1,109 @@
+"""Raw stepping throughput (env steps/s) of the MJX creatures next to Brax's `ant` (backend mjx).
+
+`python -m mjx_graphrl.benchmarks envs [--envs legged6,legged18,ant] [--batch-sizes 4096,16384,65536]`
+
+Each jitted call steps B envs `--steps-per-call` times in a `lax.scan` with fresh uniform random
+actions, without auto-reset (raw physics, as the issue's numbers). Timing goes through `time_steady`:
+warm-up windows until the rate is stable, then timed calls; both rates are reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import jax
+
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+
+DEFAULT_ENVS = ("legged6", "legged10", "legged18", "legged6_multijoint", "ant")
+
+
+def make_bench_env(name: str):
+  """Our registered envs by name; `ant` is Brax's, on the mjx backend."""
+  if name == "ant":
+    from brax import envs as brax_envs
+    return brax_envs.get_environment("ant", backend="mjx")
+  from mjx_graphrl.envs import make_env
+  return make_env(name)
+
+
+def make_stepper(env, batch_size: int, steps_per_call: int):
+  """(init(key) -> carry, call(carry) -> carry): `steps_per_call` vmapped steps per jitted call."""
+  reset = jax.jit(jax.vmap(env.reset))
+
+  def init(key):
+    k_reset, k_act = jax.random.split(key)
+    # One call first: Brax's ant returns a state of another pytree structure than its reset's, so
+    # without this the first timed calls would include a second compile.
+    return call((reset(jax.random.split(k_reset, batch_size)), k_act))
+
+  @jax.jit
+  def call(carry):
+    state, key = carry
+
+    def body(state, key):
+      action = jax.random.uniform(key, (batch_size, env.action_size), minval=-1.0, maxval=1.0)
+      return jax.vmap(env.step)(state, action), None
+
+    key, sub = jax.random.split(key)
+    state, _ = jax.lax.scan(body, state, jax.random.split(sub, steps_per_call))
+    return state, key
+
+  return init, call
+
+
+def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
+          timed_calls: int) -> dict:
+  env = make_bench_env(name)
+  init, call = make_stepper(env, batch_size, steps_per_call)
+  t = time.perf_counter()
+  carry = jax.block_until_ready(init(jax.random.PRNGKey(0)))
+  reset_s = time.perf_counter() - t
+  timing = time_steady(call, carry, window=window, max_warmup_calls=max_warmup_calls,
+                       timed_calls=timed_calls)
+  steps = batch_size * steps_per_call
+  return {
+    "benchmark": "envs", "env": name, "batch_size": batch_size, "steps_per_call": steps_per_call,
+    "action_size": int(env.action_size), "init_s": reset_s, **timing,
+    "total_compile_s": reset_s + timing["compile_s"],
+    "warmup_steps_per_s": steps * timing["warmup_calls"] / timing["warmup_s"],
+    "steady_steps_per_s": steps / timing["per_call_s"]
+  }
+
+
+def main(argv: list[str]) -> int:
+  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__.split("\n")[0])
+  parser.add_argument("--envs", default=",".join(DEFAULT_ENVS), help="comma-separated env names (ant = Brax's)")
+  parser.add_argument("--batch-sizes", default="4096,16384,65536", help="comma-separated numbers of envs")
+  parser.add_argument("--steps-per-call", type=int, default=100, help="env steps per jitted call")
+  parser.add_argument("--window", type=int, default=10, help="calls per warm-up window")
+  parser.add_argument("--max-warmup-calls", type=int, default=400)
+  parser.add_argument("--timed-calls", type=int, default=20)
+  parser.add_argument("--out", default=None, help="append JSON lines here")
+  args = parser.parse_args(argv)
+  names = [n for n in args.envs.split(",") if n]
+  sizes = [int(b) for b in args.batch_sizes.split(",") if b]
+  info = machine_info()
+  rows = []
+  for batch_size in sizes:
+    for name in names:
+      row = {**bench(name, batch_size, args.steps_per_call, args.window, args.max_warmup_calls,
+                     args.timed_calls), **info}
+      rows.append(row)
+      write_jsonl([row], args.out)
+  # Each creature's steady rate relative to Brax's ant at the same batch size.
+  ant = {r["batch_size"]: r["steady_steps_per_s"] for r in rows if r["env"] == "ant"}
+  for r in rows:
+    if r["batch_size"] in ant:
+      r["vs_ant"] = r["steady_steps_per_s"] / ant[r["batch_size"]]
+  print(format_table(rows, [
+    ("env", "env"), ("batch_size", "envs"), ("action_size", "actions"), ("total_compile_s", "compile s"),
+    ("warmup_calls", "warm-up calls"), ("warmup_steps_per_s", "warm-up steps/s"),
+    ("steady_steps_per_s", "steady steps/s"), ("vs_ant", "x ant")]))
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main(sys.argv[1:]))
