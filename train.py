@@ -44,9 +44,13 @@ def main() -> None:
   run()
 
 
+ALGOS = ("imitation", "ppo")
+
+
 def launch(raw: dict, resolved_yaml: str) -> None:
   """Build env, policy and algorithm config from the composed dict, then train."""
   from mjx_graphrl.algos.imitation import ImitationConfig, run_imitation
+  from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.config import build_config
   from mjx_graphrl.envs import make_env
   from mjx_graphrl.errors import ConfigError
@@ -55,18 +59,33 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   env_cfg, policy_cfg, algo_cfg = (dict(raw[g]) for g in GROUPS)
   env_name, policy_name, algo_name = env_cfg.pop("name"), policy_cfg.pop("name"), algo_cfg.pop("name")
   # Validate everything (names, values, combinations) before anything is traced.
+  if algo_name not in ALGOS:
+    raise ConfigError(f"unknown algorithm name '{algo_name}'; valid choices: {', '.join(ALGOS)}")
   env = make_env(env_name, **env_cfg)
-  make_policy(policy_name, env, **policy_cfg)
-  if algo_name != "imitation":
-    raise ConfigError(f"algo '{algo_name}' is not available yet; valid choices: imitation")
-  config = build_config(ImitationConfig, algo_cfg, "imitation algo")
-  if not env.has_expert:
-    raise ConfigError(f"algo=imitation needs an env with an expert controller; env={env_name} has none")
+  policy = make_policy(policy_name, env, **policy_cfg)
+  if algo_name == "imitation":
+    config = build_config(ImitationConfig, algo_cfg, "imitation algo")
+    if not env.has_expert:
+      raise ConfigError(f"algo=imitation needs an env with an expert controller; env={env_name} has none "
+                        "(use algo=ppo)")
+    if policy.recurrent:
+      raise ConfigError(f"algo=imitation trains stateless policies; policy={policy_name} is recurrent (use algo=ppo)")
+    if raw.get("resume"):
+      raise ConfigError("resume is supported for algo=ppo only")
+  else:
+    config = build_config(PPOConfig, algo_cfg, "ppo algo")
+    if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
+      raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 
-  run_dir = Path(raw.get("run_dir") or f"runs/{env_name}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}")
+  default_dir = f"runs/{env_name}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+  run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   (run_dir / "config.yaml").write_text(resolved_yaml)
-  run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)
+  if algo_name == "imitation":
+    run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)
+  else:
+    from mjx_graphrl.algos.ppo_run import run_ppo
+    run_ppo(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
 
 
 if __name__ == "__main__":

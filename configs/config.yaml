@@ -7,6 +7,8 @@ defaults:
   - override hydra/hydra_logging: disabled
 
 seed: 0
+# A run dir to continue from its latest checkpoint (PPO).
+resume: null
 # Where the run writes config.yaml, metrics.csv, checkpoints and figures;
 # null = runs/<env>-<policy>-<algo>-<date>-<time>.
 run_dir: null

@@ -9,17 +9,21 @@ import numpy as np
 
 
 class CsvLogger:
-  """Appends rows of scalar metrics to a CSV; the first row fixes the columns."""
+  """Appends rows of scalar metrics to a CSV. The columns are fixed by the first row written (or by
+  the existing header when appending); keys first seen later are dropped, missing ones left empty."""
 
-  def __init__(self, path: str | Path):
+  def __init__(self, path: str | Path, append: bool = False):
     self.path = Path(path)
     self._columns: list[str] | None = None
+    if append and self.path.exists():
+      with self.path.open() as f:
+        self._columns = next(csv.reader(f), None)
 
   def write(self, rows: list[dict]) -> None:
     if not rows:
       return
     if self._columns is None:
-      self._columns = list(rows[0])
+      self._columns = list(dict.fromkeys(k for row in rows for k in row))
       with self.path.open("w", newline="") as f:
         csv.writer(f).writerow(self._columns)
     with self.path.open("a", newline="") as f:

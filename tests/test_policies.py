@@ -184,7 +184,7 @@ def test_one_param_set_runs_on_6_10_18_legs(name):
     assert out.mean.shape == out.log_std.shape == (a,) and out.value.shape == ()
     assert np.all(np.isfinite(out.mean)) and np.isfinite(out.value)
     if name == "recgcn":
-      assert hidden.shape == (envs[legs].num_nodes, 64)
+      assert hidden.shape == (envs[legs].num_nodes, 2 * 64)  # actor and critic towers
 
 
 def test_reset_hidden_resets_only_done_envs():
@@ -238,3 +238,22 @@ def test_config_file_builds_the_policy(name, swarm):
 def test_bad_config_is_a_config_error(name, overrides, match):
   with pytest.raises(ConfigError, match=match):
     make_policy(name, centipede(2), **overrides)
+
+
+@pytest.mark.parametrize("name", ["gcn", "recgcn"])
+def test_separate_critic_keeps_value_gradients_out_of_the_actor(name):
+  env = centipede(6)
+  policy = make_policy(name, env, hidden_size=8)
+  x = jax.random.normal(jax.random.PRNGKey(0), (env.num_nodes, 3))
+  params = policy.init(jax.random.PRNGKey(1), {"nodes": x})
+  hidden = policy.initial_hidden()
+  value_grad = jax.grad(lambda p: policy.apply(p, {"nodes": x}, hidden)[1].value)(params)
+  mean_grad = jax.grad(lambda p: jnp.sum(policy.apply(p, {"nodes": x}, hidden)[1].mean))(params)
+  value_norms = jax.tree_util.tree_map(lambda g: float(jnp.abs(g).sum()), value_grad["params"])
+  mean_norms = jax.tree_util.tree_map(lambda g: float(jnp.abs(g).sum()), mean_grad["params"])
+  actor = [k for k in value_norms if "critic" not in k and k != "ValueHead_0" and k != "LogStd_0"]
+  critic = [k for k in value_norms if "critic" in k or k == "ValueHead_0"]
+  assert actor and critic
+  assert all(sum(jax.tree_util.tree_leaves(value_norms[k])) == 0.0 for k in actor)
+  assert all(sum(jax.tree_util.tree_leaves(mean_norms[k])) == 0.0 for k in critic)
+  assert all(sum(jax.tree_util.tree_leaves(value_norms[k])) > 0.0 for k in critic)

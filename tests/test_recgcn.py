@@ -149,7 +149,7 @@ def test_params_from_pyg_temporal_rejects_bad_state_dicts():
 def test_policy_cell_is_gconv_gru_apply():
   """The policy's cell params have the PyG layout: its new hidden state is gconv_gru_apply's."""
   env = centipede(6)
-  policy = make_policy("recgcn", env, k=3, hidden_size=8, backend="dense")
+  policy = make_policy("recgcn", env, k=3, hidden_size=8, backend="dense", separate_critic=False)
   x = jax.random.normal(jax.random.PRNGKey(0), (env.num_nodes, 3))
   params = jax.jit(policy.init)(jax.random.PRNGKey(1), {"nodes": x})
   h = 0.5 * jax.random.normal(jax.random.PRNGKey(2), (env.num_nodes, 8))
@@ -162,8 +162,10 @@ def test_policy_cell_is_gconv_gru_apply():
 
 def test_gconv_gru_step_backends_agree_with_two_cells():
   env = centipede(10)
-  policy_d = make_policy("recgcn", env, num_layers=2, hidden_size=6, encoder_size=5, backend="dense")
-  policy_s = make_policy("recgcn", env, num_layers=2, hidden_size=6, encoder_size=5, backend="segment")
+  policy_d = make_policy("recgcn", env, num_layers=2, hidden_size=6, encoder_size=5, backend="dense",
+                             separate_critic=False)
+  policy_s = make_policy("recgcn", env, num_layers=2, hidden_size=6, encoder_size=5, backend="segment",
+                             separate_critic=False)
   x = jax.random.normal(jax.random.PRNGKey(0), (env.num_nodes, 3))
   params = jax.jit(policy_d.init)(jax.random.PRNGKey(1), {"nodes": x})
   h = policy_d.initial_hidden()
@@ -197,7 +199,7 @@ def test_recgcn_permutation_equivariant():
 
 def test_hidden_state_carries_and_resets_on_done():
   env = centipede(6)
-  policy = make_policy("recgcn", env, k=2, hidden_size=8)
+  policy = make_policy("recgcn", env, k=2, hidden_size=8, separate_critic=False)
   assert policy.recurrent
   b = 3
   x = jax.random.normal(jax.random.PRNGKey(0), (b, env.num_nodes, 3))

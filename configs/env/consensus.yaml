@@ -1,9 +1,10 @@
 # @package _global_
 # The swarm of seed 000. Its expert makes imitation the default algorithm.
+# _self_ first: an algorithm preset may adjust env settings (ppo_thesis sets episode_length).
 defaults:
+  - _self_
   - /policy: consensus
   - /algo: imitation
-  - _self_
 
 env:
   name: consensus

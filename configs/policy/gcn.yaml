@@ -5,3 +5,4 @@ num_layers: 2
 activation: relu
 backend: dense
 log_std_init: -0.5
+separate_critic: true

@@ -12,3 +12,4 @@ head_sizes: [64]
 activation: tanh
 backend: dense
 log_std_init: -0.5
+separate_critic: true

@@ -8,6 +8,9 @@ import sys
 # name -> module with a `main(argv)`.
 BENCHMARKS = {
   "consensus": "mjx_graphrl.benchmarks.consensus",
+  "ppo": "mjx_graphrl.benchmarks.ppo",
+  "envs": "mjx_graphrl.benchmarks.envs",
+  "policies": "mjx_graphrl.benchmarks.policies",
 }
 
 

@@ -236,7 +236,7 @@ class ConsensusEnv(Env):
       "control": zero,
     }
     info = {"rng": key, "steps": jnp.zeros((), jnp.int32), "init_disagreement": dis,
-            "consensus_time": -jnp.ones(())}
+            "consensus_time": -jnp.ones(()), "truncation": zero}
     return State(s, self._obs(s), zero, zero, metrics, info)
 
   def expert_action(self, state: State) -> jax.Array:
@@ -274,12 +274,15 @@ class ConsensusEnv(Env):
     consensus_time = jnp.where((prev < 0) & reached, steps * cfg.dt, prev)
     finite = jnp.all(jnp.isfinite(positions))
     reward = jnp.where(finite, -dis - cfg.control_cost * control, 0.0)
-    done = ((steps >= cfg.episode_length) | ~finite).astype(jnp.float32)
+    timeout = steps >= cfg.episode_length
+    done = (timeout | ~finite).astype(jnp.float32)
     metrics = {
       "disagreement": jnp.nan_to_num(dis), "d": jnp.nan_to_num(seed_stop_quantity(positions)),
       "consensus_time": consensus_time, "control": jnp.nan_to_num(control),
     }
-    info = {**state.info, "steps": steps, "consensus_time": consensus_time}
+    # truncation: the episode hit its time limit (not a failure), so RL bootstraps its value.
+    info = {**state.info, "steps": steps, "consensus_time": consensus_time,
+            "truncation": (timeout & finite).astype(jnp.float32)}
     return state.replace(pipeline_state=s, obs=self._obs(s), reward=reward, done=done,
                          metrics=metrics, info=info)
 

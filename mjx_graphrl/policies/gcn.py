@@ -35,6 +35,8 @@ class GCNConfig:
   """Message passing: dense normalized-adjacency matmul or jraph-style segment sums."""
   log_std_init: float = -0.5
   """Initial log standard deviation of the action distribution."""
+  separate_critic: bool = True
+  """Give the value its own GCN trunk, so value-loss gradients cannot disturb the policy's features."""
 
   def __post_init__(self):
     check(self.hidden_size >= 1, f"gcn: hidden_size must be >= 1, got {self.hidden_size}")
@@ -81,6 +83,7 @@ class GraphActorCritic(nn.Module):
   """Actor-critic around a node network: actuator-ordered action means, log-std and a pooled value."""
 
   trunk: nn.Module
+  critic_trunk: nn.Module | None
   hidden_size: int
   activation: str
   log_std_init: float
@@ -91,6 +94,8 @@ class GraphActorCritic(nn.Module):
   def __call__(self, nodes, aggregate) -> PolicyOutput:
     node_out, h = self.trunk(nodes, aggregate)
     mean = gather_actions(node_out, np.asarray(self.actuator_nodes), np.asarray(self.actuator_slots))
+    if self.critic_trunk is not None:
+      _, h = self.critic_trunk(nodes, aggregate)
     value = ValueHead(self.hidden_size, self.activation)(h)
     # One log-std per node output slot (not per actuator) keeps the params independent of graph size.
     log_std = LogStd(node_out.shape[-1], self.log_std_init)()[np.asarray(self.actuator_slots)]
@@ -101,8 +106,11 @@ def make_gcn_policy(env, **overrides) -> Policy:
   """`policy=gcn` for `env` (the swarm's `obs["adjacency"]` or a creature's static `env.graph`)."""
   cfg = build_config(GCNConfig, overrides, "gcn policy")
   nodes, slots = np.asarray(env.actuator_nodes), np.asarray(env.actuator_slots)
+  def trunk(name):
+    return GCN(cfg.hidden_size, cfg.num_layers, int(slots.max()) + 1, cfg.activation, name=name)
+
   module = GraphActorCritic(
-    trunk=GCN(cfg.hidden_size, cfg.num_layers, int(slots.max()) + 1, cfg.activation),
+    trunk=trunk("actor"), critic_trunk=trunk("critic") if cfg.separate_critic else None,
     hidden_size=cfg.hidden_size, activation=cfg.activation,
     log_std_init=cfg.log_std_init, actuator_nodes=tuple(int(i) for i in nodes),
     actuator_slots=tuple(int(i) for i in slots))

@@ -54,6 +54,9 @@ class RecGCNConfig:
   """Laplacian propagation: dense [N, N] matmul or jraph-style segment sums."""
   log_std_init: float = -0.5
   """Initial log standard deviation of the action distribution."""
+  separate_critic: bool = True
+  """Give the value its own GConvGRU cells (and half of the hidden state), so value-loss gradients
+  cannot disturb the policy's features."""
 
   def __post_init__(self):
     def is_int(v, low):
@@ -165,8 +168,9 @@ class GConvGRUCell(nn.Module):
 
 
 class RecGCN(nn.Module):
-  """(nodes [N, F], hidden [N, L * H]) -> (hidden', PolicyOutput): optional encoder, L GConvGRU
-  cells, a per-node action head (outputs [N, slots] mapped to actuators) and a mean-pooled value."""
+  """(nodes [N, F], hidden [N, T * L * H]) -> (hidden', PolicyOutput): optional encoder, L GConvGRU
+  cells, a per-node action head (outputs [N, slots] mapped to actuators) and a mean-pooled value.
+  T = 2 towers when the critic has its own cells (actor state first), else 1."""
 
   cfg: RecGCNConfig
   slots: int
@@ -179,26 +183,38 @@ class RecGCN(nn.Module):
     x = nodes
     if cfg.encoder_size:
       x = act(nn.Dense(cfg.encoder_size, precision=PRECISION, name="encoder")(x))
-    new_hidden = []
-    for i, h in enumerate(jnp.split(hidden, cfg.num_layers, axis=-1)):
-      x = GConvGRUCell(cfg.hidden_size, cfg.k, name=f"cell_{i}")(x, h, propagate)
-      new_hidden.append(x)
-    node_out = MLP((*cfg.head_sizes, self.slots), cfg.activation, name="actor")(x)
+    towers = 2 if cfg.separate_critic else 1
+    states = jnp.split(hidden, towers * cfg.num_layers, axis=-1)
+
+    def tower(prefix, x, states):
+      outs = []
+      for i, h in enumerate(states):
+        x = GConvGRUCell(cfg.hidden_size, cfg.k, name=f"{prefix}cell_{i}")(x, h, propagate)
+        outs.append(x)
+      return x, outs
+
+    x_actor, new_hidden = tower("", x, states[:cfg.num_layers])
+    x_critic = x_actor
+    if cfg.separate_critic:
+      x_critic, critic_hidden = tower("critic_", x, states[cfg.num_layers:])
+      new_hidden += critic_hidden
+    node_out = MLP((*cfg.head_sizes, self.slots), cfg.activation, name="actor")(x_actor)
     slots = np.asarray(self.actuator_slots)
     mean = gather_actions(node_out, np.asarray(self.actuator_nodes), slots)
     # Mean pooling keeps the value's scale independent of the number of nodes.
-    value = MLP((*cfg.head_sizes, 1), cfg.activation, name="critic")(jnp.mean(x, axis=0))[0]
+    value = MLP((*cfg.head_sizes, 1), cfg.activation, name="critic")(jnp.mean(x_critic, axis=0))[0]
     # One log-std per node output slot (not per actuator) keeps the params independent of graph size.
     log_std = LogStd(self.slots, cfg.log_std_init)()[slots]
     return jnp.concatenate(new_hidden, axis=-1), PolicyOutput(mean, log_std, value)
 
 
 def make_recgcn_policy(env, **overrides) -> Policy:
-  """`policy=recgcn` for `env`; hidden state [N, num_layers * hidden_size], zeros at episode start."""
+  """`policy=recgcn` for `env`; hidden state [N, towers * num_layers * hidden_size] (towers = 2 with a
+  separate critic), zeros at episode start."""
   cfg = build_config(RecGCNConfig, overrides, "recgcn policy")
   nodes, slots = np.asarray(env.actuator_nodes), np.asarray(env.actuator_slots)
   module = RecGCN(cfg, int(slots.max()) + 1, tuple(int(i) for i in nodes), tuple(int(i) for i in slots))
-  width = cfg.num_layers * cfg.hidden_size
+  width = (2 if cfg.separate_critic else 1) * cfg.num_layers * cfg.hidden_size
   n = num_nodes(env)
 
   def initial_hidden() -> jax.Array:

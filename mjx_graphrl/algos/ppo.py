@@ -1,0 +1,323 @@
+"""PPO whose whole training is one jitted function (PureJaxRL's shape, Brax's pieces).
+
+`make_train(config, env, policy)` works out static sizes in Python and returns `PPOFunctions`:
+  init(key) -> PPOState
+  update(state) -> (state, metrics)         one rollout + `update_epochs` epochs of minibatches
+  train(key) -> (state, metrics [U])        init + every update in one `lax.scan`; `jax.vmap` it over seeds
+  evaluate(state, key) -> metrics           deterministic episodes, no auto-reset
+Recurrent policies: the hidden state rides in the rollout carry and is reset where an episode ends;
+the rollout is cut into sequences of `unroll_length` steps whose initial hidden states are stored,
+and the loss replays each sequence from its stored state (truncated BPTT). Minibatches are sets of
+whole sequences, so they split over envs, never through time.
+An update whose loss or gradients are not finite is skipped (params and optimizer unchanged) and counted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from mjx_graphrl.algos import losses
+from mjx_graphrl.algos import normalization as norm
+from mjx_graphrl.config import check
+from mjx_graphrl.envs.base import Env, State
+from mjx_graphrl.envs.wrappers import AutoReset
+from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.policies.base import Policy, reset_hidden
+
+DISTRIBUTIONS = ("tanh_normal", "normal")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+  """Settings of `algo=ppo` (massively parallel, Brax-style) and `algo=ppo_thesis` (seed 001)."""
+
+  total_timesteps: int = 30_000_000
+  """Env steps to train for (per seed); rounded down to whole updates."""
+  num_envs: int = 4096
+  """Envs stepped in parallel (split over devices)."""
+  unroll_length: int = 5
+  """Steps per sequence: the truncated-BPTT length of recurrent policies."""
+  num_unrolls: int = 16
+  """Sequences per env per update; a rollout is unroll_length * num_unrolls steps."""
+  num_minibatches: int = 32
+  """Minibatches per epoch (each a set of whole sequences)."""
+  update_epochs: int = 4
+  """Passes over each rollout."""
+  learning_rate: float = 3e-4
+  """Adam step size (start value when annealed)."""
+  anneal_lr: bool = False
+  """Decay the learning rate linearly to 0 over training."""
+  gamma: float = 0.97
+  """Discount."""
+  gae_lambda: float = 0.95
+  """GAE lambda."""
+  clip_eps: float = 0.3
+  """Surrogate (and value, when clip_value) clip range."""
+  clip_value: bool = False
+  """Clip the value loss around the rollout's values."""
+  vf_coef: float = 0.5
+  """Weight of the value loss."""
+  ent_coef: float = 1e-2
+  """Weight of the entropy bonus."""
+  max_grad_norm: float = 1.0
+  """Global gradient-norm clip."""
+  normalize_observations: bool = True
+  """Running mean/std normalization of obs["state"] and obs["nodes"]."""
+  reward_scaling: float = 1.0
+  """Rewards are multiplied by this for learning (logged returns are unscaled)."""
+  normalize_advantages: bool = True
+  """Standardize advantages per minibatch."""
+  target_kl: float = 0.0
+  """Stop an update's remaining epochs once a minibatch's approx. KL exceeds 1.5x this; 0 = never."""
+  distribution: str = "tanh_normal"
+  """tanh_normal (actions squashed into [-1, 1], as Brax) or normal (unbounded)."""
+  num_seeds: int = 1
+  """Seeds trained at once by vmap."""
+  num_evals: int = 10
+  """Evaluations (and checkpoints) during training; the outer loop runs jitted chunks in between."""
+  eval_envs: int = 128
+  """Episodes per evaluation."""
+
+  def __post_init__(self):
+    ints = ("total_timesteps", "num_envs", "unroll_length", "num_unrolls", "num_minibatches", "update_epochs",
+            "num_seeds", "num_evals", "eval_envs")
+    for name in ints:
+      value = getattr(self, name)
+      check(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+            f"ppo: {name} must be an integer >= 1, got {value}")
+    check(self.distribution in DISTRIBUTIONS,
+          f"ppo: unknown distribution '{self.distribution}'; valid choices: {', '.join(DISTRIBUTIONS)}")
+    for name in ("learning_rate", "max_grad_norm", "clip_eps", "reward_scaling"):
+      check(getattr(self, name) > 0, f"ppo: {name} must be > 0, got {getattr(self, name)}")
+    for name in ("vf_coef", "ent_coef", "target_kl"):
+      check(getattr(self, name) >= 0, f"ppo: {name} must be >= 0, got {getattr(self, name)}")
+    check(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1, "ppo: need 0 < gamma <= 1 and 0 <= gae_lambda <= 1")
+    sequences = self.num_envs * self.num_unrolls
+    check(sequences % self.num_minibatches == 0,
+          f"ppo: num_envs * num_unrolls = {sequences} sequences do not split into num_minibatches = "
+          f"{self.num_minibatches} equal minibatches")
+    check(self.total_timesteps >= self.steps_per_update,
+          f"ppo: total_timesteps = {self.total_timesteps} is less than one update "
+          f"(num_envs * unroll_length * num_unrolls = {self.steps_per_update} steps)")
+
+  @property
+  def steps_per_update(self) -> int:
+    return self.num_envs * self.unroll_length * self.num_unrolls
+
+  @property
+  def num_updates(self) -> int:
+    return self.total_timesteps // self.steps_per_update
+
+
+class Transition(NamedTuple):
+  """One rollout step of every env (leaves [B, ...]): obs as observed (unnormalized)."""
+
+  obs: Any
+  raw_action: jax.Array   # [B, A] pre-squash sample
+  log_prob: jax.Array     # [B]
+  value: jax.Array        # [B]
+  reward: jax.Array       # [B] scaled
+  done: jax.Array         # [B]
+  truncation: jax.Array   # [B]
+
+
+@struct.dataclass
+class PPOState:
+  params: Any
+  opt_state: Any
+  obs_stats: Any
+  env_state: State         # [B]
+  hidden: Any              # [B, ...] recurrent state; () for stateless policies
+  episode_return: jax.Array  # [B] running (unscaled) return of each env's current episode
+  key: jax.Array
+  update: jax.Array        # int32 updates done
+  skipped: jax.Array       # int32 minibatch updates skipped for non-finite loss or gradients
+
+
+class PPOFunctions(NamedTuple):
+  init: Any
+  update: Any
+  train: Any
+  evaluate: Any
+
+
+def _tree_all_finite(tree) -> jax.Array:
+  leaves = jax.tree_util.tree_leaves(tree)
+  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves])) if leaves else jnp.array(True)
+
+
+def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFunctions:
+  """Build the jittable PPO functions. `shard(tree)` optionally constrains env-batched leaves to a
+  device sharding along their leading axis (see `device_sharding`); None keeps one device."""
+  if env.action_size < 1:
+    raise ConfigError("ppo: the env has no actions")
+  shard = shard or (lambda tree: tree)
+  cfg, squash = config, config.distribution == "tanh_normal"
+  train_env = AutoReset(env)
+  num_envs, length, unrolls = cfg.num_envs, cfg.unroll_length, cfg.num_unrolls
+  num_sequences = num_envs * unrolls
+  minibatch = num_sequences // cfg.num_minibatches
+  total_grad_steps = cfg.num_updates * cfg.update_epochs * cfg.num_minibatches
+  lr = (optax.linear_schedule(cfg.learning_rate, 0.0, total_grad_steps) if cfg.anneal_lr else cfg.learning_rate)
+  optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr))
+  batched_apply = jax.vmap(policy.apply, in_axes=(None, 0, 0))
+
+  def normalized(stats, obs):
+    return norm.normalize(stats, obs) if cfg.normalize_observations else obs
+
+  def batched_hidden(n):
+    return jax.tree_util.tree_map(lambda h: jnp.broadcast_to(h, (n, *jnp.shape(h))), policy.initial_hidden())
+
+  def init(key: jax.Array) -> PPOState:
+    key, k_env, k_params = jax.random.split(key, 3)
+    env_state = shard(jax.vmap(train_env.reset)(jax.random.split(k_env, num_envs)))
+    one_obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
+    params = policy.init(k_params, one_obs)
+    zero = jnp.zeros((), jnp.int32)
+    # Seed the normalizer with the first observations so that the first update already acts on
+    # normalized inputs (as every later one does).
+    stats = norm.update_stats(norm.init_stats(one_obs), env_state.obs)
+    return PPOState(params, optimizer.init(params), stats, env_state,
+                    shard(batched_hidden(num_envs)), shard(jnp.zeros((num_envs,))), key, zero, zero)
+
+  # -- rollout ---------------------------------------------------------------------------------------
+  def env_step(params, stats, carry, key):
+    env_state, hidden, ep_return = carry
+    new_hidden, out = batched_apply(params, normalized(stats, env_state.obs), hidden)
+    raw = out.mean + jnp.exp(out.log_std) * jax.random.normal(key, out.mean.shape)
+    nxt = jax.vmap(train_env.step)(env_state, losses.postprocess(raw, squash))
+    trunc = nxt.info.get("truncation", jnp.zeros_like(nxt.done))
+    transition = Transition(env_state.obs, raw, losses.log_prob(raw, out.mean, out.log_std, squash), out.value,
+                            nxt.reward * cfg.reward_scaling, nxt.done, trunc)
+    ep_return = ep_return + nxt.reward
+    finished = (jnp.sum(jnp.where(nxt.done > 0, ep_return, 0.0)), jnp.sum(nxt.done))
+    ep_return = jnp.where(nxt.done > 0, 0.0, ep_return)
+    carry = (nxt, reset_hidden(policy, new_hidden, nxt.done), ep_return)
+    return carry, (transition, finished)
+
+  def rollout(params, stats, env_state, hidden, ep_return, key):
+    """unrolls x unroll_length steps. Returns the carry, transitions [U, L, B, ...], the hidden state
+    at the start of each sequence [U, B, ...] and (sum of finished returns, count)."""
+    def sequence(carry, k):
+      h0 = carry[1]
+      carry, (tr, fin) = jax.lax.scan(lambda c, kk: env_step(params, stats, c, kk), carry,
+                                      jax.random.split(k, length))
+      return carry, (tr, h0, jax.tree_util.tree_map(jnp.sum, fin))
+    carry, (tr, h0, fin) = jax.lax.scan(sequence, (env_state, hidden, ep_return), jax.random.split(key, unrolls))
+    return carry, tr, h0, jax.tree_util.tree_map(jnp.sum, fin)
+
+  # -- loss ------------------------------------------------------------------------------------------
+  def sequence_outputs(params, stats, obs, h0, done):
+    """Replay sequences from their initial hidden state. obs leaves [M, L, ...], h0 [M, ...], done
+    [M, L] -> (mean [M, L, A], log_std [M, L, A], value [M, L])."""
+    def step(h, xs):
+      o, d = xs
+      new_h, out = batched_apply(params, normalized(stats, o), h)
+      return reset_hidden(policy, new_h, d), out
+    time_major = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (obs, done))
+    _, out = jax.lax.scan(step, h0, time_major)
+    return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), out)
+
+  def loss_fn(params, stats, batch):
+    tr, h0, adv, targets = batch
+    out = sequence_outputs(params, stats, tr.obs, h0, tr.done)
+    new_logp = losses.log_prob(tr.raw_action, out.mean, out.log_std, squash)
+    ent = losses.entropy(out.log_std, tr.raw_action, squash)
+    return losses.ppo_objective(new_logp, tr.log_prob, adv, out.value, tr.value, targets, ent,
+                                clip_eps=cfg.clip_eps, clip_value=cfg.clip_value, vf_coef=cfg.vf_coef,
+                                ent_coef=cfg.ent_coef, normalize_advantages=cfg.normalize_advantages)
+
+  def sgd_step(stats, carry, batch):
+    params, opt_state, stop, skipped = carry
+    (loss, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, stats, batch)
+    updates, new_opt = optimizer.update(grads, opt_state, params)
+    finite = jnp.isfinite(loss) & _tree_all_finite(grads)
+    if cfg.target_kl > 0:  # early stop, kept jittable: every later step of this update is masked
+      stop = stop | (metrics["approx_kl"] > 1.5 * cfg.target_kl)
+    apply = finite & ~stop
+    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(apply, a, b), new, old)  # noqa: E731
+    params, opt_state = pick(optax.apply_updates(params, updates), params), pick(new_opt, opt_state)
+    metrics = {**metrics, "loss": loss, "applied": apply.astype(jnp.float32)}
+    return (params, opt_state, stop, skipped + (~finite).astype(jnp.int32)), metrics
+
+  def update(state: PPOState):
+    key, k_roll, k_perm = jax.random.split(state.key, 3)
+    (env_state, hidden, ep_return), tr, h0, (ret_sum, ret_count) = rollout(
+      state.params, state.obs_stats, state.env_state, state.hidden, state.episode_return, k_roll)
+    _, last = batched_apply(state.params, normalized(state.obs_stats, env_state.obs), hidden)
+    flat = lambda x: x.reshape(unrolls * length, *x.shape[2:])  # noqa: E731  [U, L, B] -> [T, B]
+    adv, targets = losses.compute_gae(flat(tr.reward), flat(tr.value), flat(tr.done * (1 - tr.truncation)),
+                                      flat(tr.truncation), last.value, cfg.gamma, cfg.gae_lambda)
+    unflat = lambda x: x.reshape(unrolls, length, *x.shape[1:])  # noqa: E731
+    # Sequences: [U, L, B, ...] -> [U * B, L, ...]; initial hidden [U, B, ...] -> [U * B, ...].
+    to_seq = lambda x: jnp.swapaxes(x, 1, 2).reshape(num_sequences, length, *x.shape[3:])  # noqa: E731
+    data = (jax.tree_util.tree_map(to_seq, tr), jax.tree_util.tree_map(
+      lambda x: x.reshape(num_sequences, *x.shape[2:]), h0), to_seq(unflat(adv)), to_seq(unflat(targets)))
+
+    def epoch(carry, k):
+      perm = jax.random.permutation(k, num_sequences)
+      batches = jax.tree_util.tree_map(
+        lambda x: x[perm].reshape(cfg.num_minibatches, minibatch, *x.shape[1:]), data)
+      return jax.lax.scan(lambda c, b: sgd_step(state.obs_stats, c, b), carry, batches)
+
+    carry = (state.params, state.opt_state, jnp.array(False), jnp.zeros((), jnp.int32))
+    (params, opt_state, _, skipped), m = jax.lax.scan(epoch, carry, jax.random.split(k_perm, cfg.update_epochs))
+    stats = norm.update_stats(state.obs_stats, tr.obs) if cfg.normalize_observations else state.obs_stats
+    new = PPOState(params, opt_state, stats, shard(env_state), shard(hidden), shard(ep_return), key,
+                   state.update + 1, state.skipped + skipped)
+    applied = m.pop("applied")
+    metrics = {k: jnp.sum(v * applied) / jnp.maximum(jnp.sum(applied), 1.0) for k, v in m.items()}
+    metrics.update({
+      "update": new.update,
+      "episode_return": jnp.where(ret_count > 0, ret_sum / jnp.maximum(ret_count, 1.0), jnp.nan),
+      "episodes": ret_count, "reward": jnp.mean(tr.reward) / cfg.reward_scaling,
+      "epochs_run": jnp.sum(applied) / cfg.num_minibatches, "skipped_updates": new.skipped,
+    })
+    return new, metrics
+
+  def train(key: jax.Array):
+    return jax.lax.scan(lambda s, _: update(s), init(key), None, length=cfg.num_updates)
+
+  def evaluate(state: PPOState, key: jax.Array) -> dict[str, jax.Array]:
+    """Deterministic (mean-action) episodes of `env.episode_length` steps from fresh resets:
+    mean return and length of the first episode of each of `eval_envs` envs."""
+    steps = int(getattr(env, "episode_length", 1000))
+    env_state = jax.vmap(env.reset)(jax.random.split(key, cfg.eval_envs))
+
+    def step(carry, _):
+      s, h, alive, ret, ep_len = carry
+      new_h, out = batched_apply(state.params, normalized(state.obs_stats, s.obs), h)
+      s = jax.vmap(env.step)(s, losses.postprocess(out.mean, squash))
+      ret = ret + alive * jnp.nan_to_num(s.reward)
+      ep_len = ep_len + alive
+      return (s, new_h, alive * (1.0 - s.done), ret, ep_len), None
+
+    init_carry = (env_state, batched_hidden(cfg.eval_envs), jnp.ones((cfg.eval_envs,)),
+                  jnp.zeros((cfg.eval_envs,)), jnp.zeros((cfg.eval_envs,)))
+    (_, _, _, ret, ep_len), _ = jax.lax.scan(step, init_carry, None, length=steps)
+    return {"eval_return": jnp.mean(ret), "eval_return_std": jnp.std(ret), "eval_length": jnp.mean(ep_len)}
+
+  return PPOFunctions(init, update, train, evaluate)
+
+
+def device_sharding(num_envs: int, devices=None):
+  """`shard(tree)` placing the leading (env) axis of each leaf over the local devices, for make_train;
+  None on one device. GSPMD then averages gradients over devices as part of the batch mean."""
+  devices = devices or jax.local_devices()
+  if len(devices) == 1:
+    return None
+  if num_envs % len(devices):
+    raise ConfigError(f"ppo: num_envs = {num_envs} does not split over {len(devices)} devices")
+  mesh = jax.sharding.Mesh(devices, ("envs",))
+  spec = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("envs"))
+
+  def shard(tree):
+    return jax.tree_util.tree_map(lambda x: jax.lax.with_sharding_constraint(x, spec) if x.ndim else x, tree)
+
+  return shard

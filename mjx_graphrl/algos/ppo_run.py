@@ -1,0 +1,128 @@
+"""The impure outer loop of PPO: jitted chunks of updates between evaluations, progress bar,
+metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C, a final deterministic evaluation."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_graphrl import checkpoint
+from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.logger import CsvLogger
+from mjx_graphrl.policies import make_policy
+
+
+def _seed_keys(seed: int, num_seeds: int) -> jax.Array:
+  return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(num_seeds)])
+
+
+def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
+  """Update counts after which to evaluate: chunks of one size (a shorter last one), so that the
+  jitted chunk compiles at most twice."""
+  size = math.ceil(num_updates / min(num_evals, num_updates))
+  return [*range(size, num_updates, size), num_updates]
+
+
+def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
+            config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
+  """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ and returns the last metrics.
+
+  Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
+  resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
+  """
+  from tqdm.auto import tqdm
+
+  run_dir = Path(run_dir)
+  run_dir.mkdir(parents=True, exist_ok=True)
+  env = make_env(env_name, **env_overrides)
+  policy = make_policy(policy_name, env, **policy_overrides)
+  shard = device_sharding(config.num_envs) if config.num_seeds == 1 else None
+  if config.num_seeds > 1 and jax.local_device_count() > 1:
+    raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
+  fns = make_train(config, env, policy, shard)
+  init = jax.jit(jax.vmap(fns.init))
+  chunk = jax.jit(lambda s, n: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=n),
+                  static_argnums=1)
+  evaluate = jax.jit(jax.vmap(fns.evaluate))
+  state = init(_seed_keys(seed, config.num_seeds))
+
+  ckpt_dir = run_dir / "checkpoints"
+  csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None)
+  if resume:
+    path = checkpoint.latest(Path(resume) / "checkpoints")
+    if path is None:
+      raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
+    state = checkpoint.restore(path, state)
+    print(f"resumed from {path} (update {int(state.update[0])})", flush=True)
+  writer = None
+  if tensorboard:
+    from tensorboardX import SummaryWriter
+    writer = SummaryWriter(str(run_dir / "tb"))
+
+  steps_per_update = config.steps_per_update
+  eval_keys = _seed_keys(seed + 10_000, config.num_seeds)
+  done_updates = int(state.update[0])
+  bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
+  bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
+             unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}")
+  t0, last, interrupted, rate = time.perf_counter(), {}, False, float("nan")
+  try:
+    for bound in bounds:
+      t_chunk = time.perf_counter()
+      state, metrics = chunk(state, bound - done_updates)
+      ev = jax.device_get(evaluate(state, eval_keys))
+      metrics = jax.device_get(metrics)
+      chunk_s = time.perf_counter() - t_chunk
+      rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
+      done_updates = bound
+      last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s,
+                        time.perf_counter() - t0)
+      checkpoint.save(ckpt_dir, done_updates, state, keep=2)
+      bar.update(int(metrics["update"].shape[0]) * steps_per_update)
+      bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
+  except KeyboardInterrupt:
+    interrupted = True
+    print(f"\ninterrupted: saving a checkpoint at update {int(state.update[0])}", flush=True)
+    checkpoint.save(ckpt_dir, int(state.update[0]), state, keep=2)
+  finally:
+    bar.close()
+    if writer:
+      writer.close()
+  wall = time.perf_counter() - t0
+  status = "interrupted" if interrupted else "done"
+  ret = last.get("eval_return", float("nan"))
+  print(f"{status}: {env_name} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
+        f"seed(s), eval return {ret:.4g}, last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
+  return {**last, "interrupted": interrupted, "wall_s": wall}
+
+
+def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s, wall) -> dict:
+  """metrics [U, S] per update of this chunk (seeds S) and eval [S]: one CSV row per update (seed
+  means) with the evaluation on the chunk's last row. Returns that last row."""
+  num = metrics["update"].shape[0]
+  rows = []
+  for i in range(num):
+    row = {"update": int(metrics["update"][i, 0]), "env_steps": int(metrics["update"][i, 0]) * steps_per_update}
+    for k, v in metrics.items():
+      if k != "update":
+        row[k] = float(np.nanmean(v[i])) if np.isfinite(v[i]).any() else float("nan")
+    row.update({"eval_return": float("nan"), "env_steps_per_s": float("nan"), "wall_s": float("nan")})
+    rows.append(row)
+  rows[-1].update({"eval_return": float(np.mean(ev["eval_return"])), "eval_length": float(np.mean(ev["eval_length"])),
+                   "env_steps_per_s": rate, "chunk_s": chunk_s, "wall_s": wall})
+  for s, r in enumerate(np.atleast_1d(ev["eval_return"])):
+    rows[-1][f"eval_return_seed{s}"] = float(r)
+  csv.write(rows)
+  if writer:
+    for row in rows:
+      for k, v in row.items():
+        if k not in ("update", "env_steps") and np.isfinite(v):
+          writer.add_scalar(k, v, row["env_steps"])
+  return rows[-1]

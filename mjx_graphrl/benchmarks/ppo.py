@@ -1,0 +1,167 @@
+"""`python -m mjx_graphrl.benchmarks ppo`: training throughput and reward, side by side on one card.
+
+Parts (choose with --parts):
+  brax     our PPO + MLP on Brax's ant (mjx) vs Brax's own PPO trainer, Brax's notebook settings
+           (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
+           lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each.
+  policies legged18 with mlp, gcn and recgcn: training env-steps/s and the ratio to raw stepping of
+           the same env and batch; the last one (recgcn) is seed 001's whole budget, timed with compile.
+  seeds    1 vs 16 vmapped seeds: aggregate env-steps/s.
+Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
+after compilation far slower); wall times include everything, compile too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjx_graphrl.algos.ppo import PPOConfig, make_train
+from mjx_graphrl.benchmarks.common import format_table, machine_info, write_jsonl
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.policies import make_policy
+
+BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,
+                 "gamma": 0.97, "learning_rate": 3e-4, "ent_coef": 1e-2, "reward_scaling": 10.0,
+                 "gae_lambda": 0.95, "clip_eps": 0.3, "max_grad_norm": 1e9, "distribution": "tanh_normal"}
+
+
+def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int, seed: int = 0) -> dict:
+  """Run config.num_updates updates in `chunks` jitted chunks (vmapped over config.num_seeds).
+  Returns wall (with compile), steady env-steps/s after the warm-up chunks, and the final eval return."""
+  t0 = time.perf_counter()
+  fns = make_train(config, env, policy)
+  keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(config.num_seeds)])
+  state = jax.jit(jax.vmap(fns.init))(keys)
+  per_chunk = max(1, config.num_updates // chunks)
+  chunk = jax.jit(lambda s: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=per_chunk))
+  times = []
+  for _ in range(config.num_updates // per_chunk):
+    t = time.perf_counter()
+    state, metrics = chunk(state)
+    jax.block_until_ready(metrics)
+    times.append(time.perf_counter() - t)
+  ev = jax.device_get(jax.jit(jax.vmap(fns.evaluate))(state, keys))
+  wall = time.perf_counter() - t0
+  steps = per_chunk * config.steps_per_update * config.num_seeds
+  steady = times[min(warmup_chunks, len(times) - 1):]
+  return {"wall_s": wall, "compile_and_first_chunk_s": times[0],
+          "steady_steps_per_s": steps * len(steady) / sum(steady),
+          "env_steps": len(times) * per_chunk * config.steps_per_update,
+          "reward": float(ev["eval_return"].mean())}
+
+
+def raw_steps_per_s(env, num_envs: int, steps: int = 50, calls: int = 60) -> float:
+  """Random-action stepping rate of the same env (with auto-reset, as training steps it)."""
+  from mjx_graphrl.envs.wrappers import AutoReset
+  env = AutoReset(env)
+  step = jax.vmap(env.step)
+
+  @jax.jit
+  def call(carry):
+    s, key = carry
+    def body(c, k):
+      return step(c, jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)), None
+    key, k = jax.random.split(key)
+    return jax.lax.scan(body, s, jax.random.split(k, steps))[0], key
+
+  carry = (jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs)), jax.random.PRNGKey(1))
+  for _ in range(calls):  # warm-up
+    carry = call(carry)
+  jax.block_until_ready(carry)
+  t = time.perf_counter()
+  for _ in range(20):
+    carry = call(carry)
+  jax.block_until_ready(carry)
+  return 20 * steps * num_envs / (time.perf_counter() - t)
+
+
+def brax_baseline(num_timesteps: int, num_evals: int) -> dict:
+  """Brax's PPO trainer on its ant with the same settings; steady rate between evaluations after the
+  first two (its warm-up), wall with compile."""
+  from brax import envs as brax_envs
+  from brax.training.agents.ppo import train as brax_ppo
+
+  from mjx_graphrl.envs.legged import ensure_brax_compat
+  ensure_brax_compat()
+  stamps = []
+  t0 = time.perf_counter()
+  _, _, metrics = brax_ppo.train(
+    environment=brax_envs.get_environment("ant", backend="mjx"), num_timesteps=num_timesteps,
+    num_evals=num_evals, reward_scaling=10, episode_length=1000, normalize_observations=True, action_repeat=1,
+    unroll_length=5, num_minibatches=32, num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4,
+    entropy_cost=1e-2, num_envs=4096, batch_size=2048, seed=0,
+    progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), float(m["eval/episode_reward"]))))
+  wall = time.perf_counter() - t0
+  (s0, t_a, _), (s1, t_b, reward) = stamps[min(2, len(stamps) - 2)], stamps[-1]
+  return {"wall_s": wall, "steady_steps_per_s": (s1 - s0) / (t_b - t_a), "reward": reward,
+          "first_eval_s": stamps[1][1] - t0 if len(stamps) > 1 else float("nan")}
+
+
+def main(argv: list[str]) -> int:
+  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
+                      choices=["brax", "policies", "seeds"])
+  parser.add_argument("--ant-steps", type=int, default=30_000_000)
+  parser.add_argument("--legged-steps", type=int, default=10_000_000)
+  parser.add_argument("--num-envs", type=int, default=4096)
+  parser.add_argument("--chunks", type=int, default=10)
+  parser.add_argument("--warmup-chunks", type=int, default=2)
+  parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
+  parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
+  parser.add_argument("--out", default=None, help="append JSON lines here")
+  args = parser.parse_args(argv)
+  info, rows = machine_info(), []
+  n_env = args.num_envs
+
+  if "brax" in args.parts:
+    ant = make_env("ant")
+    cfg = PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps, eval_envs=128)
+    ours = train_timed(cfg, ant, make_policy("mlp", ant, hidden_sizes=(256, 256), activation="swish"),
+                       args.chunks, args.warmup_chunks)
+    brax = brax_baseline(args.ant_steps, args.chunks)
+    rows.append({"benchmark": "ppo_vs_brax_ant", "ours_steps_per_s": ours["steady_steps_per_s"],
+                 "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
+                 "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
+                 "throughput_ratio": ours["steady_steps_per_s"] / brax["steady_steps_per_s"],
+                 "env_steps": args.ant_steps, **info})
+    print(f"ant: ours {ours} | brax {brax}", flush=True)
+
+  if "policies" in args.parts:
+    env = make_env("legged18")
+    raw = raw_steps_per_s(env, n_env)
+    base = None
+    for name in ("mlp", "gcn", "recgcn"):
+      cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
+                      num_minibatches=32, update_epochs=4, reward_scaling=10.0)
+      r = train_timed(cfg, env, make_policy(name, env), args.chunks, args.warmup_chunks)
+      base = base or r["steady_steps_per_s"]
+      rows.append({"benchmark": "ppo_legged18", "policy": name, "num_envs": n_env, **r,
+                   "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
+                   "over_mlp": r["steady_steps_per_s"] / base, **info})
+      print(rows[-1], flush=True)
+
+  if "seeds" in args.parts:
+    env = make_env("legged6")
+    single = None
+    for seeds in args.seed_counts:
+      cfg = PPOConfig(num_envs=args.seed_envs, num_seeds=seeds, unroll_length=5, num_unrolls=16,
+                      num_minibatches=8, update_epochs=4, total_timesteps=args.seed_envs * 80 * 20)
+      r = train_timed(cfg, env, make_policy("gcn", env), 4, 1)
+      single = single or r["steady_steps_per_s"]
+      rows.append({"benchmark": "ppo_seeds", "num_seeds": seeds, "envs_per_seed": args.seed_envs, **r,
+                   "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
+      print(rows[-1], flush=True)
+
+  cols = [("benchmark", "benchmark"), ("policy", "policy"), ("num_seeds", "seeds"),
+          ("steady_steps_per_s", "env-steps/s"), ("ours_steps_per_s", "ours steps/s"),
+          ("brax_steps_per_s", "brax steps/s"), ("train_over_raw", "train/raw"), ("over_mlp", "vs mlp"),
+          ("aggregate_over_one_seed", "vs 1 seed"), ("reward", "reward"), ("ours_reward", "ours reward"),
+          ("brax_reward", "brax reward"), ("wall_s", "wall s")]
+  print(format_table(rows, cols))
+  write_jsonl(rows, args.out)
+  return 0

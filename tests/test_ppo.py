@@ -1,0 +1,136 @@
+"""PPO: GAE and the loss against plain computations, probe environments it must solve, determinism,
+seeds, skipped non-finite updates, KL early stop and config errors."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.scipy.stats import norm as jnorm
+from probe_envs import CueProbe
+
+from mjx_graphrl import ConfigError
+from mjx_graphrl.algos import losses
+from mjx_graphrl.algos.ppo import PPOConfig, make_train
+from mjx_graphrl.policies import make_policy
+
+PROBE = {"num_envs": 64, "unroll_length": 4, "num_unrolls": 1, "num_minibatches": 4, "update_epochs": 4,
+         "learning_rate": 3e-3, "gamma": 0.9, "ent_coef": 0.0, "eval_envs": 32}
+
+
+def gae_loop(r, v, term, trunc, last, gamma, lam):
+  T, B = r.shape
+  adv = np.zeros((T, B))
+  for b in range(B):
+    acc = 0.0
+    for t in reversed(range(T)):
+      nv = last[b] if t == T - 1 else v[t + 1, b]
+      delta = (r[t, b] + gamma * (1 - term[t, b]) * nv - v[t, b]) * (1 - trunc[t, b])
+      acc = delta + gamma * lam * (1 - term[t, b]) * (1 - trunc[t, b]) * acc
+      adv[t, b] = acc
+  return adv
+
+
+def test_gae_matches_a_plain_loop():
+  rng = np.random.default_rng(0)
+  T, B = 17, 5
+  r, v, last = rng.normal(size=(T, B)), rng.normal(size=(T, B)), rng.normal(size=B)
+  term = (rng.random((T, B)) < 0.1).astype(float)
+  trunc = ((rng.random((T, B)) < 0.1) & (term == 0)).astype(float)
+  adv, targets = losses.compute_gae(*(jnp.asarray(x, jnp.float32) for x in (r, v, term, trunc, last)), 0.97, 0.9)
+  expected = gae_loop(r, v, term, trunc, last, 0.97, 0.9)
+  np.testing.assert_allclose(np.asarray(adv), expected, rtol=1e-4, atol=1e-5)
+  np.testing.assert_allclose(np.asarray(targets), expected + v, rtol=1e-4, atol=1e-5)
+
+
+def test_ppo_objective_equals_hand_computed_values():
+  new_logp = jnp.array([0.0, np.log(1.5), np.log(0.5)])
+  old_logp = jnp.zeros(3)
+  adv = jnp.array([1.0, 2.0, -1.0])
+  values, old_values, targets = jnp.array([1.0, 0.0, 3.0]), jnp.array([0.5, 0.5, 0.5]), jnp.array([0.0, 1.0, 2.0])
+  ent = jnp.array([0.3, 0.3, 0.3])
+  loss, m = losses.ppo_objective(new_logp, old_logp, adv, values, old_values, targets, ent, clip_eps=0.2,
+                                 clip_value=True, vf_coef=0.5, ent_coef=0.1, normalize_advantages=False)
+  # ratios 1, 1.5, 0.5: surrogates min(1*1, 1*1) = 1, min(1.5*2, 1.2*2) = 2.4, min(0.5*-1, 0.8*-1) = -0.8
+  policy_loss = -(1.0 + 2.4 - 0.8) / 3
+  # clipped values 0.7, 0.3, 0.7: max((1-0)^2, 0.7^2) = 1, max(1, 0.49) = 1, max(1, 1.69) = 1.69
+  value_loss = 0.5 * (1.0 + 1.0 + 1.69) / 3
+  assert float(m["policy_loss"]) == pytest.approx(policy_loss, rel=1e-5)
+  assert float(m["value_loss"]) == pytest.approx(value_loss, rel=1e-5)
+  assert float(loss) == pytest.approx(policy_loss + 0.5 * value_loss - 0.1 * 0.3, rel=1e-5)
+  assert float(m["clip_fraction"]) == pytest.approx(2 / 3)
+  kl = np.mean([0.0, 0.5 - np.log(1.5), -0.5 - np.log(0.5)])
+  assert float(m["approx_kl"]) == pytest.approx(kl, rel=1e-5)
+
+
+def test_tanh_normal_log_prob_is_the_change_of_variables():
+  raw, mean, log_std = jnp.array([0.3, -1.2]), jnp.array([0.1, -0.5]), jnp.array([-0.2, 0.4])
+  expected = jnp.sum(jnorm.logpdf(raw, mean, jnp.exp(log_std)) - jnp.log(1 - jnp.tanh(raw) ** 2))
+  assert float(losses.log_prob(raw, mean, log_std, True)) == pytest.approx(float(expected), rel=1e-5)
+  assert float(losses.log_prob(raw, mean, log_std, False)) == pytest.approx(
+    float(jnp.sum(jnorm.logpdf(raw, mean, jnp.exp(log_std)))), rel=1e-5)
+
+
+def train_probe(env, policy_name, updates, seed=0, **overrides):
+  cfg = PPOConfig(**{**PROBE, **overrides, "total_timesteps": updates * 64 * 4})
+  policy = make_policy(policy_name, env, **({"hidden_size": 16} if policy_name != "mlp" else {}))
+  fns = make_train(cfg, env, policy)
+  state, metrics = jax.jit(fns.train)(jax.random.PRNGKey(seed))
+  return state, metrics, jax.jit(fns.evaluate)(state, jax.random.PRNGKey(99))
+
+
+@pytest.mark.parametrize("policy_name", ["mlp", "gcn"])
+def test_ppo_solves_the_cue_bandit(policy_name):
+  # one-step episodes; random actions score about -0.5 - 2 * 0.25 * ... ; the optimum is 0
+  _, metrics, ev = train_probe(CueProbe(length=1), policy_name, updates=60)
+  assert float(ev["eval_return"]) > -0.02, ev
+  assert np.isfinite(np.asarray(metrics["loss"])).all()
+
+
+def test_only_the_recurrent_policy_solves_the_memory_probe():
+  env = CueProbe(length=4, memory=True)
+  _, _, ev_rec = train_probe(env, "recgcn", updates=80)
+  _, _, ev_gcn = train_probe(env, "gcn", updates=80)
+  memoryless_best = -0.25 * 2 * 3
+  assert float(ev_rec["eval_return"]) > -0.15, ev_rec
+  assert float(ev_gcn["eval_return"]) < 0.8 * memoryless_best, ev_gcn
+
+
+def test_same_seed_same_metrics_and_vmap_over_seeds():
+  env = CueProbe(length=2)
+  cfg = PPOConfig(**{**PROBE, "total_timesteps": 3 * 64 * 4})
+  fns = make_train(cfg, env, make_policy("gcn", env, hidden_size=8))
+  train = jax.jit(fns.train)
+  _, a = train(jax.random.PRNGKey(0))
+  _, b = train(jax.random.PRNGKey(0))
+  _, c = train(jax.random.PRNGKey(1))
+  for k in a:
+    np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]))
+  assert not np.array_equal(np.asarray(a["loss"]), np.asarray(c["loss"]))
+  _, v = jax.jit(jax.vmap(fns.train))(jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)]))
+  np.testing.assert_allclose(np.asarray(v["loss"][1]), np.asarray(c["loss"]), rtol=1e-4, atol=1e-6)
+
+
+def test_non_finite_updates_are_skipped():
+  env = CueProbe(length=1, nan_reward=True)
+  state, metrics, _ = train_probe(env, "mlp", updates=2)
+  assert int(metrics["skipped_updates"][-1]) == 2 * PROBE["update_epochs"] * PROBE["num_minibatches"]
+  assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
+
+
+def test_target_kl_stops_the_epochs_early():
+  env = CueProbe(length=1)
+  _, free, _ = train_probe(env, "mlp", updates=3)
+  _, stopped, _ = train_probe(env, "mlp", updates=3, target_kl=1e-9, learning_rate=1e-2)
+  assert np.all(np.asarray(free["epochs_run"]) == PROBE["update_epochs"])
+  assert np.all(np.asarray(stopped["epochs_run"])[1:] < PROBE["update_epochs"])
+
+
+@pytest.mark.parametrize("overrides,fragment", [
+  ({"num_envs": 10, "num_minibatches": 4, "num_unrolls": 1}, "do not split into num_minibatches"),
+  ({"total_timesteps": 10}, "less than one update"),
+  ({"total_timesteps": -5}, "total_timesteps must be an integer >= 1"),
+  ({"distribution": "beta"}, "unknown distribution 'beta'"),
+])
+def test_bad_ppo_values(overrides, fragment):
+  with pytest.raises(ConfigError, match=fragment):
+    PPOConfig(**{**PROBE, "total_timesteps": 64 * 4, **overrides})

@@ -1,0 +1,122 @@
+"""PPO as users run it: the CLI on a creature, resume equality, Ctrl-C, and 2 devices vs 1."""
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from mjx_graphrl.algos.ppo import PPOConfig
+from mjx_graphrl.algos.ppo_run import run_ppo
+
+SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
+SMALL = {"num_envs": 8, "unroll_length": 5, "num_unrolls": 2, "num_minibatches": 4, "update_epochs": 2,
+         "eval_envs": 4, "distribution": "normal", "reward_scaling": 1.0}
+TIMING = ("env_steps_per_s", "chunk_s", "wall_s")
+
+
+def read_rows(path):
+  return list(csv.DictReader(path.open()))
+
+
+def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
+  run_dir = tmp_path / "run"
+  args = ["env=legged6", "policy=recgcn", "policy.k=2", "policy.hidden_size=16", "algo.total_timesteps=320",
+          "algo.num_envs=4", "algo.eval_envs=2", "env.episode_length=20", f"run_dir={run_dir}"]
+  result = subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
+                          timeout=600, cwd=ROOT, check=False)
+  assert result.returncode == 0, result.stderr[-3000:]
+  rows = read_rows(run_dir / "metrics.csv")
+  assert [int(r["update"]) for r in rows] == [1] and np.isfinite(float(rows[-1]["eval_return"]))
+  assert (run_dir / "checkpoints" / "1").is_dir() and any((run_dir / "tb").iterdir())
+  assert "done: legged6 recgcn, 320 env steps" in result.stdout
+  assert "name: recgcn" in (run_dir / "config.yaml").read_text()
+
+
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
+  config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
+  full = tmp_path / "full"
+  run_ppo(full, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
+  # A run that stopped after its first chunk: checkpoint at update 2, two rows of metrics.
+  part = tmp_path / "part"
+  shutil.copytree(full, part)
+  shutil.rmtree(part / "checkpoints" / "4")
+  rows = read_rows(full / "metrics.csv")
+  with (part / "metrics.csv").open("w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows[:2])
+  run_ppo(part, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, resume=str(part), tensorboard=False)
+  resumed = read_rows(part / "metrics.csv")
+  assert [int(r["update"]) for r in resumed] == [1, 2, 3, 4]
+  for a, b in zip(rows, resumed):
+    for k in a:
+      if k not in TIMING:
+        assert a[k] == b[k], (k, a[k], b[k])
+
+
+def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
+  run_dir = tmp_path / "run"
+  args = ["algo=ppo", "policy=gcn", "policy.hidden_size=8", "algo.total_timesteps=800000", "algo.num_envs=8",
+          "algo.num_unrolls=2", "algo.num_minibatches=4", "algo.num_evals=5000", "algo.eval_envs=2",
+          "env.episode_length=20", "env.num_robots=4", f"run_dir={run_dir}"]
+  proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True, cwd=ROOT)
+  deadline = time.time() + 240
+  while time.time() < deadline and not (run_dir / "checkpoints").is_dir():
+    time.sleep(0.5)
+  time.sleep(2.0)
+  proc.send_signal(signal.SIGINT)
+  out, err = proc.communicate(timeout=120)
+  assert proc.returncode == 0, err[-3000:]
+  assert "interrupted: saving a checkpoint" in out
+  saved = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
+  assert saved and saved[-1] < 800000 // 80
+
+
+TWO_DEVICE_SCRIPT = textwrap.dedent("""
+  import json, jax
+  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.policies import make_policy
+  from mjx_graphrl.algos.ppo import PPOConfig, make_train, device_sharding
+  cfg = PPOConfig(**{config}, total_timesteps=3 * 80)
+  env = make_env("consensus", **{swarm})
+  fns = make_train(cfg, env, make_policy("gcn", env, hidden_size=8), device_sharding(cfg.num_envs))
+  state, metrics = jax.jit(fns.train)(jax.random.PRNGKey(0))
+  sharding = state.env_state.obs["nodes"].sharding
+  print(json.dumps({{"devices": jax.device_count(), "spread": len(sharding.device_set),
+                     "loss": metrics["loss"].tolist(), "reward": metrics["reward"].tolist()}}))
+""")
+
+
+def run_script(devices):
+  env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}", "JAX_PLATFORMS": "cpu",
+         "PYTHONPATH": str(ROOT)}
+  code = TWO_DEVICE_SCRIPT.format(config=repr(SMALL), swarm=repr(SWARM))
+  result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env,
+                          check=False)
+  assert result.returncode == 0, result.stderr[-3000:]
+  return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def test_two_devices_match_one():
+  one, two = run_script(1), run_script(2)
+  assert one["devices"] == 1 and two["devices"] == 2 and two["spread"] == 2
+  np.testing.assert_allclose(two["reward"], one["reward"], rtol=1e-4, atol=1e-6)
+  np.testing.assert_allclose(two["loss"], one["loss"], rtol=1e-3, atol=1e-5)
+
+
+def test_bad_sharding_and_names_are_rejected():
+  from mjx_graphrl import ConfigError
+  from mjx_graphrl.algos.ppo import device_sharding
+  import jax
+  with pytest.raises(ConfigError, match="does not split over 2 devices"):
+    device_sharding(7, devices=[jax.devices()[0]] * 2)
