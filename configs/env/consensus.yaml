@@ -18,5 +18,6 @@ env:
   edge_prob: 0.3
   comm_radius: 1.0
   weighted: false
+  weight_range: [0.5, 1.5]
   consensus_eps: 0.01
   control_cost: 0.01

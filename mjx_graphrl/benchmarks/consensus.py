@@ -51,10 +51,9 @@ def main(argv: list[str]) -> int:
           "warmup_agent_steps_per_s": per_call_steps * n * t["warmup_calls"] / t["warmup_s"],
           **info,
         })
-        print(f"{topology} N={n} B={b}: {rows[-1]['agent_steps_per_s']:.3e} agent-steps/s", flush=True)
+        write_jsonl(rows[-1:], args.out)
   print(format_table(rows, [("topology", "topology"), ("num_robots", "N"), ("num_envs", "envs"),
                             ("agent_steps_per_s", "agent-steps/s (steady)"),
                             ("warmup_agent_steps_per_s", "agent-steps/s (warm-up)"),
                             ("env_steps_per_s", "env-steps/s"), ("compile_s", "compile s")]))
-  write_jsonl(rows, args.out)
   return 0

@@ -129,7 +129,7 @@ def main(argv: list[str]) -> int:
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
                  "throughput_ratio": ours["steady_steps_per_s"] / brax["steady_steps_per_s"],
                  "env_steps": args.ant_steps, **info})
-    print(f"ant: ours {ours} | brax {brax}", flush=True)
+    write_jsonl(rows[-1:], args.out)
 
   if "policies" in args.parts:
     env = make_env("legged18")
@@ -143,7 +143,7 @@ def main(argv: list[str]) -> int:
       rows.append({"benchmark": "ppo_legged18", "policy": name, "num_envs": n_env, **r,
                    "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
                    "over_mlp": r["steady_steps_per_s"] / base, **info})
-      print(rows[-1], flush=True)
+      write_jsonl(rows[-1:], args.out)
 
   if "seeds" in args.parts:
     env = make_env("legged6")
@@ -155,7 +155,7 @@ def main(argv: list[str]) -> int:
       single = single or r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_seeds", "num_seeds": seeds, "envs_per_seed": args.seed_envs, **r,
                    "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
-      print(rows[-1], flush=True)
+      write_jsonl(rows[-1:], args.out)
 
   cols = [("benchmark", "benchmark"), ("policy", "policy"), ("num_seeds", "seeds"),
           ("steady_steps_per_s", "env-steps/s"), ("ours_steps_per_s", "ours steps/s"),
@@ -163,5 +163,4 @@ def main(argv: list[str]) -> int:
           ("aggregate_over_one_seed", "vs 1 seed"), ("reward", "reward"), ("ours_reward", "ours reward"),
           ("brax_reward", "brax reward"), ("wall_s", "wall s")]
   print(format_table(rows, cols))
-  write_jsonl(rows, args.out)
   return 0

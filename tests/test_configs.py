@@ -1,0 +1,73 @@
+"""Every config file composes with Hydra and builds its dataclass: the YAML and the code agree."""
+
+import dataclasses
+
+import pytest
+from conftest import ROOT
+from hydra import compose, initialize_config_dir
+
+from mjx_graphrl.algos.imitation import ImitationConfig
+from mjx_graphrl.algos.ppo import PPOConfig
+from mjx_graphrl.config import build_config
+from mjx_graphrl.envs.consensus import ConsensusConfig
+from mjx_graphrl.policies.consensus_net import ConsensusNetConfig
+from mjx_graphrl.policies.gcn import GCNConfig
+from mjx_graphrl.policies.mlp import MLPConfig
+from mjx_graphrl.policies.recgcn import RecGCNConfig
+
+CONFIGS = ROOT / "configs"
+POLICY_CLASSES = {"gcn": GCNConfig, "recgcn": RecGCNConfig, "mlp": MLPConfig, "consensus": ConsensusNetConfig}
+ALGO_CLASSES = {"imitation": ImitationConfig, "ppo": PPOConfig}
+
+
+def composed(*overrides):
+  with initialize_config_dir(str(CONFIGS), version_base=None):
+    return compose("config", overrides=list(overrides))
+
+
+def as_dict(node):
+  from omegaconf import OmegaConf
+  d = OmegaConf.to_container(node, resolve=True)
+  return d.pop("name"), d
+
+
+@pytest.mark.parametrize("policy", sorted(p.stem for p in (CONFIGS / "policy").glob("*.yaml")))
+def test_policy_files_list_every_field(policy):
+  name, fields = as_dict(composed(f"policy={policy}").policy)
+  cls = POLICY_CLASSES[name]
+  assert set(fields) == {f.name for f in dataclasses.fields(cls)}
+  build_config(cls, fields, name)
+
+
+@pytest.mark.parametrize("algo", sorted(p.stem for p in (CONFIGS / "algo").glob("*.yaml")))
+def test_algo_files_list_every_field(algo):
+  name, fields = as_dict(composed(f"algo={algo}").algo)
+  cls = ALGO_CLASSES[name]
+  assert set(fields) == {f.name for f in dataclasses.fields(cls)}
+  build_config(cls, fields, name)
+
+
+@pytest.mark.parametrize("env", sorted(p.stem for p in (CONFIGS / "env").glob("*.yaml")))
+def test_env_files_pick_defaults_and_list_every_field(env):
+  cfg = composed(f"env={env}")
+  name, fields = as_dict(cfg.env)
+  if name == "consensus":
+    assert set(fields) == {f.name for f in dataclasses.fields(ConsensusConfig)}
+    assert (cfg.algo.name, cfg.policy.name) == ("imitation", "consensus")
+  elif name.startswith("legged"):
+    from mjx_graphrl.envs.legged import LeggedConfig
+    assert set(fields) == {f.name for f in dataclasses.fields(LeggedConfig)} - {"flat_obs"}
+    build_config(LeggedConfig, fields, name)
+    assert (cfg.algo.name, cfg.policy.name) == ("ppo", "recgcn")
+  else:
+    assert (cfg.algo.name, cfg.policy.name) == ("ppo", "mlp")
+
+
+def test_thesis_preset_sets_the_seed_001_table():
+  cfg = composed("env=legged18", "algo=ppo_thesis")
+  a = cfg.algo
+  assert (a.gamma, a.learning_rate, a.clip_eps, a.gae_lambda, a.target_kl, a.update_epochs) == (
+    0.99, 3e-4, 0.2, 0.95, 0.01, 10)
+  assert a.num_envs * a.unroll_length * a.num_unrolls == 2048 and a.total_timesteps == 10_000_000
+  assert cfg.env.episode_length == 200
+  assert composed("env=legged18", "algo=ppo_thesis", "env.episode_length=50").env.episode_length == 50
