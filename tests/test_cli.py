@@ -34,7 +34,7 @@ def test_default_run_writes_the_run_directory(tmp_path):
 
 
 @pytest.mark.parametrize("arg,expected", [
-  ("env=swarm", "error: unknown env 'swarm'; valid choices: consensus"),
+  ("env=swarm", "error: unknown env 'swarm'; valid choices: ant, consensus, legged10, legged18, legged6"),
   ("policy=transformer", "error: unknown policy 'transformer'; valid choices: "),
   ("algo=sac", "error: unknown algo 'sac'; valid choices: "),
 ])
