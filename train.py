@@ -73,7 +73,9 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     if raw.get("resume"):
       raise ConfigError("resume is supported for algo=ppo only")
   else:
+    from mjx_graphrl.algos.ppo_run import sharding_for
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
+    sharding_for(config)  # the batch must split over the local devices
     if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
       raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 

@@ -77,9 +77,12 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
   proc.send_signal(signal.SIGINT)
   out, err = proc.communicate(timeout=120)
   assert proc.returncode == 0, err[-3000:]
-  assert "interrupted: saving a checkpoint" in out
+  assert "interrupted: saved a checkpoint at update" in out and "Traceback" not in err
   saved = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
   assert saved and saved[-1] < 800000 // 80
+  # The checkpoint is whole: a resumed run starts from it.
+  rows = read_rows(run_dir / "metrics.csv")
+  assert int(rows[-1]["update"]) == saved[-1]
 
 
 TWO_DEVICE_SCRIPT = textwrap.dedent("""

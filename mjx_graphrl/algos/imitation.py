@@ -213,7 +213,8 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
 
   Writes metrics.csv, checkpoints/<iteration>/, eval.md, eval.csv, consensus.png and loss.png under
   run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics}. Ctrl-C stops
-  after the chunk in flight, saves a checkpoint and still evaluates what was learned.
+  after the chunk in flight, saves a checkpoint and still evaluates what was learned (a second
+  Ctrl-C aborts).
   """
   import csv
   import time
@@ -224,6 +225,7 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   from mjx_graphrl import checkpoint, plots
   from mjx_graphrl.algos.evaluate import consensus_evaluation, format_consensus_table
   from mjx_graphrl.envs import make_env
+  from mjx_graphrl.interrupt import StopRequest
   from mjx_graphrl.logger import CsvLogger, unstack
   from mjx_graphrl.policies import make_policy
 
@@ -242,28 +244,26 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   steps_per_iteration = config.num_envs * config.rollout_length
   history, last, t0 = [], {}, time.perf_counter()
   bar = tqdm(total=config.num_iterations, desc=f"imitation ({config.mode}) {policy_name}", unit="it")
-  interrupted = False
-  try:
-    while int(state.iteration) < config.num_iterations:
-      length = min(config.iterations_per_chunk, config.num_iterations - int(state.iteration))
-      state, metrics = chunk(state, length)
-      rows = unstack(jax.device_get(metrics))
-      elapsed = time.perf_counter() - t0
-      for row in rows:
-        row["env_steps"] = row["iteration"] * steps_per_iteration
-        row["wall_s"] = elapsed
-      logger.write(rows)
-      history += rows
-      last = rows[-1]
-      bar.update(length)
-      bar.set_postfix(loss=f"{last['loss']:.2e}", beta=f"{last['beta']:.2f}",
-                      steps_s=f"{last['env_steps'] / elapsed:.3g}")
-  except KeyboardInterrupt:
-    interrupted = True
-    print("\ninterrupted: saving a checkpoint", flush=True)
-  finally:
-    bar.close()
-    checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
+  with StopRequest() as stop:
+    try:
+      while int(state.iteration) < config.num_iterations and not stop.requested:
+        length = min(config.iterations_per_chunk, config.num_iterations - int(state.iteration))
+        state, metrics = chunk(state, length)
+        rows = unstack(jax.device_get(metrics))
+        elapsed = time.perf_counter() - t0
+        for row in rows:
+          row["env_steps"] = row["iteration"] * steps_per_iteration
+          row["wall_s"] = elapsed
+        logger.write(rows)
+        history += rows
+        last = rows[-1]
+        bar.update(length)
+        bar.set_postfix(loss=f"{last['loss']:.2e}", beta=f"{last['beta']:.2f}",
+                        steps_s=f"{last['env_steps'] / elapsed:.3g}")
+    finally:
+      bar.close()
+      checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
+  interrupted = stop.requested
 
   if history:
     plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],

@@ -1,5 +1,5 @@
 """The impure outer loop of PPO: jitted chunks of updates between evaluations, progress bar,
-metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C, a final deterministic evaluation."""
+metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C (stop after the chunk in flight, checkpoint, exit cleanly)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from mjx_graphrl import checkpoint
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.interrupt import StopRequest
 from mjx_graphrl.logger import CsvLogger
 from mjx_graphrl.policies import make_policy
 
@@ -30,6 +31,14 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
   return [*range(size, num_updates, size), num_updates]
 
 
+def sharding_for(config: PPOConfig):
+  """The env sharding over local devices for this config (None on one device); ConfigError where the
+  batch does not split over the devices or several seeds meet several devices."""
+  if config.num_seeds > 1 and jax.local_device_count() > 1:
+    raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
+  return device_sharding(config.num_envs) if config.num_seeds == 1 else None
+
+
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
             config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
   """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ and returns the last metrics.
@@ -43,10 +52,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   run_dir.mkdir(parents=True, exist_ok=True)
   env = make_env(env_name, **env_overrides)
   policy = make_policy(policy_name, env, **policy_overrides)
-  shard = device_sharding(config.num_envs) if config.num_seeds == 1 else None
-  if config.num_seeds > 1 and jax.local_device_count() > 1:
-    raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
-  fns = make_train(config, env, policy, shard)
+  fns = make_train(config, env, policy, sharding_for(config))
   init = jax.jit(jax.vmap(fns.init))
   chunk = jax.jit(lambda s, n: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=n),
                   static_argnums=1)
@@ -72,29 +78,30 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}")
-  t0, last, interrupted, rate = time.perf_counter(), {}, False, float("nan")
-  try:
-    for bound in bounds:
-      t_chunk = time.perf_counter()
-      state, metrics = chunk(state, bound - done_updates)
-      ev = jax.device_get(evaluate(state, eval_keys))
-      metrics = jax.device_get(metrics)
-      chunk_s = time.perf_counter() - t_chunk
-      rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
-      done_updates = bound
-      last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s,
-                        time.perf_counter() - t0)
-      checkpoint.save(ckpt_dir, done_updates, state, keep=2)
-      bar.update(int(metrics["update"].shape[0]) * steps_per_update)
-      bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
-  except KeyboardInterrupt:
-    interrupted = True
-    print(f"\ninterrupted: saving a checkpoint at update {int(state.update[0])}", flush=True)
-    checkpoint.save(ckpt_dir, int(state.update[0]), state, keep=2)
-  finally:
-    bar.close()
-    if writer:
-      writer.close()
+  t0, last, rate = time.perf_counter(), {}, float("nan")
+  with StopRequest() as stop:
+    try:
+      for bound in bounds:
+        t_chunk = time.perf_counter()
+        state, metrics = chunk(state, bound - done_updates)
+        ev = jax.device_get(evaluate(state, eval_keys))
+        metrics = jax.device_get(metrics)
+        chunk_s = time.perf_counter() - t_chunk
+        rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
+        done_updates = bound
+        last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s,
+                          time.perf_counter() - t0)
+        checkpoint.save(ckpt_dir, done_updates, state, keep=2)
+        bar.update(int(metrics["update"].shape[0]) * steps_per_update)
+        bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
+        if stop.requested:
+          print(f"interrupted: saved a checkpoint at update {done_updates}", flush=True)
+          break
+    finally:
+      bar.close()
+      if writer:
+        writer.close()
+  interrupted = stop.requested
   wall = time.perf_counter() - t0
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
