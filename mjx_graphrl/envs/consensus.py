@@ -240,9 +240,11 @@ class ConsensusEnv(Env):
     return State(s, self._obs(s), zero, zero, metrics, info)
 
   def expert_action(self, state: State) -> jax.Array:
-    """Seed 000 eq. (5): u_i = -gain * sum_j A_ij (p_i - p_j). Returns [N, 2]."""
-    s = state.pipeline_state
-    return self.config.gain * local_offsets(s.positions, s.adjacency)
+    """Seed 000 eq. (5): u_i = -gain * sum_j A_ij (p_i - p_j). Returns [N, 2].
+
+    That sum is exactly the observation `nodes` of this state, so it is reused rather than
+    recomputed (one [N, N] @ [N, 2] product per step instead of two)."""
+    return self.config.gain * state.obs["nodes"]
 
   def positions(self, state: State) -> jax.Array:
     """Robot positions [N, 2]."""
