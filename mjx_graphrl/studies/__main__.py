@@ -1,0 +1,42 @@
+"""`python -m mjx_graphrl.studies <name> [--scale small|full] [--out DIR] [--seeds S] [--timesteps T]`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.studies import SCALES, STUDIES
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.studies",
+                                   description=importlib.import_module("mjx_graphrl.studies").__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
+  parser.add_argument("--scale", default="small", help="small (CPU, minutes) or full (GPU, the issue's budget)")
+  parser.add_argument("--out", default="results", help="results directory; the study writes <out>/<name>/")
+  parser.add_argument("--seeds", type=int, default=None, help="override the scale's number of seeds")
+  parser.add_argument("--timesteps", type=int, default=None, help="override the scale's PPO env steps per run")
+  parser.add_argument("--seed", type=int, default=0, help="first seed")
+  args = parser.parse_args(argv)
+  try:
+    if args.name not in STUDIES:
+      raise ConfigError(f"unknown study '{args.name}'; valid choices: {', '.join(STUDIES)}")
+    if args.scale not in SCALES:
+      raise ConfigError(f"unknown scale '{args.scale}'; valid choices: {', '.join(SCALES)}")
+    for name in ("seeds", "timesteps"):
+      value = getattr(args, name)
+      if value is not None and value < 1:
+        raise ConfigError(f"--{name} must be >= 1, got {value}")
+    module = importlib.import_module(STUDIES[args.name])
+    module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed)
+  except ConfigError as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,182 @@
+"""What the studies share: confidence intervals over seeds, PPO runs kept as run directories, their
+evaluation curves, return-curve figures and markdown tables."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjx_graphrl import checkpoint
+
+LEVEL = 0.95
+
+
+def mean_ci(values, axis: int = -1, level: float = LEVEL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """Mean over seeds and its two-sided Student-t confidence interval (seeds [..., S] along `axis`):
+  mean +- t_{(1 + level) / 2, S - 1} * sd / sqrt(S). NaN seeds are left out; fewer than 2 seeds give
+  a NaN interval. Returns (mean, low, high), each with `axis` removed."""
+  from scipy import stats
+
+  x = np.asarray(values, np.float64)
+  n = np.sum(np.isfinite(x), axis=axis)
+  with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+    warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN seeds: a NaN mean is the answer
+    mean = np.nanmean(np.where(np.isfinite(x), x, np.nan), axis=axis) if x.size else np.nan
+    sd = np.nanstd(x, axis=axis, ddof=1) if np.max(n, initial=0) > 1 else np.full_like(mean, np.nan)
+    half = stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1)) * sd / np.sqrt(np.maximum(n, 1))
+  half = np.where(n > 1, half, np.nan)
+  return mean, mean - half, mean + half
+
+
+def format_ci(mean: float, low: float, high: float, digits: int = 3) -> str:
+  """'12.3 [10.1, 14.5]'; '-' for a NaN mean; no interval where it is NaN (one seed)."""
+  if not np.isfinite(mean):
+    return "-"
+  if not (np.isfinite(low) and np.isfinite(high)):
+    return f"{mean:.{digits}g}"
+  return f"{mean:.{digits}g} [{low:.{digits}g}, {high:.{digits}g}]"
+
+
+def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
+  lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+  lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+  return "\n".join(lines)
+
+
+def _plain(value):
+  """Config values as YAML/JSON writes them (tuples -> lists)."""
+  if isinstance(value, (tuple, list)):
+    return [_plain(v) for v in value]
+  if isinstance(value, dict):
+    return {k: _plain(v) for k, v in value.items()}
+  return value
+
+
+def write_json(path: str | Path, data: Any) -> None:
+  def default(o):
+    if isinstance(o, np.generic):
+      return o.item()
+    if isinstance(o, np.ndarray):
+      return o.tolist()
+    return str(o)
+
+  def clean(o):  # NaN is not JSON: null
+    if isinstance(o, float) and not math.isfinite(o):
+      return None
+    if isinstance(o, dict):
+      return {str(k): clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+      return [clean(v) for v in o]
+    if isinstance(o, (np.ndarray, np.generic)):
+      return clean(np.asarray(o).tolist())
+    return o
+
+  Path(path).write_text(json.dumps(clean(data), indent=1, default=default) + "\n")
+
+
+# -- PPO runs ------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class PPORun:
+  """One vmapped-over-seeds PPO run of a study; `run_dir` is a train.py-style run directory."""
+
+  env: str
+  policy: str
+  env_overrides: dict
+  policy_overrides: dict
+  run_dir: Path
+
+  @property
+  def label(self) -> str:
+    return f"{self.env} {self.policy}"
+
+
+def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo, seed: int) -> dict:
+  """The resolved config as train.py writes it, so that `python -m mjx_graphrl.render` reads the run."""
+  return _plain({"env": {"name": env, **env_overrides}, "policy": {"name": policy, **policy_overrides},
+                 "algo": {"name": "ppo", **dataclasses.asdict(algo)}, "seed": seed, "resume": None,
+                 "run_dir": None})
+
+
+def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo,
+              seed: int) -> PPORun:
+  """Train `algo.num_seeds` seeds of (env, policy) in one vmapped `run_ppo`, into runs_dir/<env>-<policy>/.
+
+  A run directory that already holds the same config and its final checkpoint is reused, so that an
+  interrupted full-scale study continues where it stopped (a partial run starts over).
+  """
+  import shutil
+
+  import yaml
+
+  from mjx_graphrl.algos.ppo_run import run_ppo
+
+  run_dir = Path(runs_dir) / f"{env}-{policy}"
+  config = run_config(env, env_overrides, policy, policy_overrides, algo, seed)
+  text = yaml.safe_dump(config, sort_keys=False)
+  done = checkpoint.latest(run_dir / "checkpoints")
+  if (run_dir / "config.yaml").is_file() and (run_dir / "config.yaml").read_text() == text and done is not None \
+      and int(done.name) == algo.num_updates:
+    print(f"reusing {run_dir} (complete)", flush=True)
+  else:
+    shutil.rmtree(run_dir, ignore_errors=True)
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(text)
+    run_ppo(run_dir, seed, env, env_overrides, policy, policy_overrides, algo, tensorboard=False)
+  return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
+
+
+def eval_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
+  """The deterministic evaluations of a PPO run: env steps [E] and per-seed returns [E, S]."""
+  rows = list(csv.DictReader((Path(run_dir) / "metrics.csv").open()))
+  rows = [r for r in rows if r.get("eval_return") not in ("", None) and math.isfinite(float(r["eval_return"]))]
+  seeds = sorted((k for k in rows[0] if k.startswith("eval_return_seed")), key=lambda k: int(k[16:]))
+  steps = np.array([int(r["env_steps"]) for r in rows])
+  returns = np.array([[float(r[k]) if r[k] not in ("", None) else np.nan for k in seeds] for r in rows])
+  return steps, returns
+
+
+def plot_return_curves(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
+  """Mean return over seeds with its 95% t-interval as a band, one line per label.
+  curves[label] = (env steps [E], returns [E, S])."""
+  for i, (label, (steps, returns)) in enumerate(curves.items()):
+    mean, low, high = mean_ci(returns, axis=1)
+    colour = f"C{i}"
+    ax.plot(steps, mean, "o-", ms=3, color=colour, label=f"{label} ({returns.shape[1]} seeds)")
+    if np.isfinite(low).any():
+      ax.fill_between(steps, low, high, color=colour, alpha=0.2, lw=0)
+  ax.set_title(title, fontsize=10)
+  ax.set_xlabel("env steps")
+  ax.set_ylabel("evaluation return")
+  ax.grid(True, alpha=0.3)
+  ax.legend(fontsize=7)
+
+
+def figure(num: int, cols: int = 3, size: tuple[float, float] = (4.6, 3.4)):
+  """A grid of `num` panels (the unused ones switched off)."""
+  import matplotlib.pyplot as plt
+
+  from mjx_graphrl import plots  # noqa: F401  (selects the Agg backend)
+
+  cols = min(cols, num)
+  rows = (num + cols - 1) // cols
+  fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+  for ax in list(axes.flat)[num:]:
+    ax.axis("off")
+  return fig, list(axes.flat)[:num]
+
+
+def save(fig, path: Path) -> Path:
+  import matplotlib.pyplot as plt
+
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path

@@ -1,0 +1,138 @@
+"""Seed 001's locomotion experiments: GCN vs RecGCN on legged6 (its Fig. 5.1), FNN (mlp) vs RecGCN on
+legged6, legged10, legged18 (Figs. 5.3-5.5) and legged6_multijoint (Fig. 5.6).
+
+Every (creature, policy) is one PPO run of all seeds at once (`algo.num_seeds`, vmapped); its
+deterministic evaluations give return curves (mean over seeds, 95% Student-t band) and the final return
+with its interval. The table then says, for each of the seed's claims, whether it holds here: a claim
+"A beats B" holds where A's final mean is higher and the two intervals do not overlap, is "not
+significant" where the means order as claimed but the intervals overlap, and fails otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from mjx_graphrl.algos.ppo import PPOConfig
+from mjx_graphrl.studies import common
+
+# (key, title, creature, policies)
+EXPERIMENTS = {
+  "fig5_1": ("GCN vs RecGCN, legged6 (seed 001 Fig. 5.1)", "legged6", ("gcn", "recgcn")),
+  "fig5_3": ("FNN vs RecGCN, legged6 (Fig. 5.3)", "legged6", ("mlp", "recgcn")),
+  "fig5_4": ("FNN vs RecGCN, legged10 (Fig. 5.4)", "legged10", ("mlp", "recgcn")),
+  "fig5_5": ("FNN vs RecGCN, legged18 (Fig. 5.5)", "legged18", ("mlp", "recgcn")),
+  "fig5_6": ("FNN vs RecGCN, legged6_multijoint (Fig. 5.6)", "legged6_multijoint", ("mlp", "recgcn")),
+}
+# The seed's claims: (experiment, winner, loser, what the seed says).
+CLAIMS = (
+  ("fig5_1", "recgcn", "gcn", "RecGCN beats GCN at 6 legs"),
+  ("fig5_3", "mlp", "recgcn", "the FNN beats RecGCN at 6 legs"),
+  ("fig5_4", "mlp", "recgcn", "the FNN beats RecGCN at 10 legs"),
+  ("fig5_5", "recgcn", "mlp", "at 18 legs the FNN declines while RecGCN holds (RecGCN >= FNN)"),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocomotionSettings:
+  """What one scale of the study runs."""
+
+  experiments: tuple[str, ...]
+  """Keys of EXPERIMENTS."""
+  algo: PPOConfig
+  """PPO settings of every run (num_seeds seeds each)."""
+  env_overrides: tuple[tuple[str, object], ...] = ()
+  """Fields replaced in every creature's config."""
+  policy_overrides: tuple[tuple[str, tuple[tuple[str, object], ...]], ...] = ()
+  """Per policy name, fields replaced in its config."""
+
+
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None) -> LocomotionSettings:
+  if scale == "small":  # 2 updates of 4 envs per run: the pipeline, not learning (~1 min per run on a CPU)
+    algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
+                     update_epochs=2, num_seeds=2, num_evals=2, eval_envs=2)
+    s = LocomotionSettings(("fig5_3",), algo, (("episode_length", 20),),
+                           (("recgcn", (("k", 2), ("hidden_size", 16), ("head_sizes", (16,)))),
+                            ("gcn", (("hidden_size", 16),)), ("mlp", (("hidden_sizes", (16, 16)),))))
+  else:  # the issue's budget with the massively parallel preset (configs/algo/ppo.yaml), seed 001's K = 6
+    algo = PPOConfig(total_timesteps=10_000_000, reward_scaling=10.0, num_seeds=5, num_evals=20)
+    s = LocomotionSettings(tuple(EXPERIMENTS), algo)
+  changes = {k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps)) if v is not None}
+  return dataclasses.replace(s, algo=dataclasses.replace(s.algo, **changes)) if changes else s
+
+
+def _verdict(winner: np.ndarray, loser: np.ndarray) -> str:
+  (wm, wl, _), (lm, _, lh) = common.mean_ci(winner), common.mean_ci(loser)
+  if not (np.isfinite(wm) and np.isfinite(lm)):
+    return "not run"
+  if wm <= lm:
+    return "does not hold"
+  return "holds" if np.isfinite(wl) and np.isfinite(lh) and wl > lh else "not significant (intervals overlap)"
+
+
+def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+  """Train every run, then write locomotion.md, results.json and a figure per experiment under
+  <out_dir>/locomotion/. Returns the results dict."""
+  s = settings(scale, seeds, timesteps)
+  out = Path(out_dir) / "locomotion"
+  out.mkdir(parents=True, exist_ok=True)
+  env_over = dict(s.env_overrides)
+  policy_over = {name: dict(kv) for name, kv in s.policy_overrides}
+  pairs = list(dict.fromkeys((EXPERIMENTS[e][1], p) for e in s.experiments for p in EXPERIMENTS[e][2]))
+  print(f"locomotion ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds x "
+        f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps", flush=True)
+  runs = {}
+  for i, (env, policy) in enumerate(pairs):
+    print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
+    runs[(env, policy)] = common.train_ppo(out / "runs", env, env_over, policy, policy_over.get(policy, {}),
+                                           s.algo, seed)
+  curves = {pair: common.eval_curve(r.run_dir) for pair, r in runs.items()}
+
+  results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
+             "runs": {}, "experiments": {}, "claims": []}
+  for (env, policy), (steps, returns) in curves.items():
+    mean, low, high = common.mean_ci(returns[-1])
+    results["runs"][f"{env}/{policy}"] = {"env_steps": steps, "returns": returns, "final_mean": mean,
+                                          "final_low": low, "final_high": high,
+                                          "run_dir": str(runs[(env, policy)].run_dir)}
+  fig, axes = common.figure(len(s.experiments))
+  rows = []
+  for ax, key in zip(axes, s.experiments):
+    title, env, policies = EXPERIMENTS[key]
+    common.plot_return_curves(ax, {p: curves[(env, p)] for p in policies}, title)
+    results["experiments"][key] = {"title": title, "env": env, "policies": list(policies)}
+    for p in policies:
+      r = results["runs"][f"{env}/{p}"]
+      rows.append([key, env, p, len(r["returns"][-1]), common.format_ci(r["final_mean"], r["final_low"], r["final_high"])])
+  common.save(fig, out / "locomotion.png")
+  for key in s.experiments:  # one figure per experiment as well, as the seed's
+    title, env, policies = EXPERIMENTS[key]
+    f, (ax,) = common.figure(1)
+    common.plot_return_curves(ax, {p: curves[(env, p)] for p in policies}, title)
+    common.save(f, out / f"{key}.png")
+
+  claim_rows = []
+  for key, winner, loser, text in CLAIMS:
+    if key not in s.experiments:
+      verdict = "not run at this scale"
+    else:
+      env = EXPERIMENTS[key][1]
+      verdict = _verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1])
+    results["claims"].append({"experiment": key, "claim": text, "verdict": verdict})
+    claim_rows.append([key, text, verdict])
+  budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
+  md = [f"# Locomotion (seed 001), scale `{scale}`", "",
+        (f"PPO, {budget}, {s.algo.num_envs} envs per seed. Final return: mean over seeds of the last "
+        "deterministic evaluation, with its 95% Student-t interval."), "",
+        common.markdown_table(["experiment", "creature", "policy", "seeds", "final return [95% CI]"], rows), "",
+        "## The seed's claims", "",
+        common.markdown_table(["experiment", "seed 001 says", "here"], claim_rows), "",
+        "Figures: `locomotion.png` (all panels) and one `<experiment>.png` each; run directories under `runs/`."]
+  if scale == "small":
+    md += ["", "Small scale: far too little training for the verdicts to mean anything; it checks the pipeline."]
+  (out / "locomotion.md").write_text("\n".join(md) + "\n")
+  common.write_json(out / "results.json", results)
+  print("\n".join(md))
+  return results

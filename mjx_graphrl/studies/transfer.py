@@ -1,0 +1,159 @@
+"""Zero-shot size transfer in the manner of NerveNet: a GCN / RecGCN trained on a small creature runs,
+without retraining, on bigger ones, against a policy trained on the bigger one from scratch with the
+same budget.
+
+Graph policies' parameters do not depend on the number of nodes, and PPO's observation normalizer keeps
+per-feature statistics of `obs["nodes"]` [F], so both carry over; the flat `obs["state"]` statistics
+(size-specific, unread by graph policies) are dropped. Zero-shot and from-scratch returns come from the
+same evaluation (PPO's deterministic `evaluate`, the same `eval_envs` episodes from the same keys), per
+seed; the table gives means with 95% Student-t intervals and the zero-shot / scratch ratio of the means
+(the issue's target: >= 50% on legged18).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_graphrl import checkpoint
+from mjx_graphrl.algos.ppo import PPOConfig, PPOState, make_train
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.policies import make_policy
+from mjx_graphrl.studies import common
+
+TARGET_RATIO = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class TransferSettings:
+  """What one scale of the study runs."""
+
+  policies: tuple[str, ...]
+  """Graph policies compared."""
+  transfers: tuple[tuple[str, str], ...]
+  """(source creature, target creature) pairs."""
+  algo: PPOConfig
+  """PPO settings of every run (source and from-scratch alike: the same budget)."""
+  env_overrides: tuple[tuple[str, object], ...] = ()
+  policy_overrides: tuple[tuple[str, tuple[tuple[str, object], ...]], ...] = ()
+
+
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None) -> TransferSettings:
+  if scale == "small":
+    algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
+                     update_epochs=2, num_seeds=2, num_evals=1, eval_envs=2)
+    s = TransferSettings(("gcn",), (("legged6", "legged10"),), algo, (("episode_length", 20),),
+                         (("gcn", (("hidden_size", 16),)), ("recgcn", (("k", 2), ("hidden_size", 16)))))
+  else:
+    algo = PPOConfig(total_timesteps=10_000_000, reward_scaling=10.0, num_seeds=5, num_evals=20)
+    s = TransferSettings(("gcn", "recgcn"), (("legged6", "legged10"), ("legged6", "legged18"),
+                                             ("legged10", "legged18")), algo)
+  changes = {k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps)) if v is not None}
+  return dataclasses.replace(s, algo=dataclasses.replace(s.algo, **changes)) if changes else s
+
+
+def _seed_keys(seed: int, n: int) -> jax.Array:
+  return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(n)])
+
+
+def restore_params(run: common.PPORun, algo: PPOConfig):
+  """(params, obs_stats) of every seed [S, ...] from the run's latest checkpoint."""
+  env = make_env(run.env, **run.env_overrides)
+  policy = make_policy(run.policy, env, **run.policy_overrides)
+  init = make_train(algo, env, policy).init
+  like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype),
+                                jax.eval_shape(jax.vmap(init), _seed_keys(0, algo.num_seeds)))
+  state = checkpoint.restore(checkpoint.latest(run.run_dir / "checkpoints"), like)
+  return state.params, state.obs_stats
+
+
+def zero_shot_returns(params, obs_stats, target: str, env_overrides: dict, policy_name: str,
+                      policy_overrides: dict, algo: PPOConfig, seed: int) -> np.ndarray:
+  """Deterministic evaluation [S] of per-seed params [S, ...] on `target`, with PPO's evaluate and the
+  evaluation keys run_ppo uses, so that it matches the from-scratch run's own final evaluation."""
+  env = make_env(target, **env_overrides)
+  policy = make_policy(policy_name, env, **policy_overrides)
+  evaluate = make_train(algo, env, policy).evaluate
+  stats = {k: v for k, v in obs_stats.items() if k != "state"}  # [obs_dim] statistics are size-specific
+  # evaluate reads only params and obs_stats of the state.
+  state = PPOState(params, None, stats, None, None, None, None, None, None)
+  out = jax.jit(jax.vmap(evaluate))(state, _seed_keys(seed + 10_000, algo.num_seeds))
+  return np.asarray(jax.device_get(out["eval_return"]))
+
+
+def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+  """Train every (creature, policy), evaluate each source's params on its targets, and write
+  transfer.md, results.json, transfer.png and curves.png under <out_dir>/transfer/."""
+  s = settings(scale, seeds, timesteps)
+  out = Path(out_dir) / "transfer"
+  out.mkdir(parents=True, exist_ok=True)
+  env_over = dict(s.env_overrides)
+  policy_over = {name: dict(kv) for name, kv in s.policy_overrides}
+  creatures = list(dict.fromkeys(c for pair in s.transfers for c in pair))
+  pairs = [(c, p) for p in s.policies for c in creatures]
+  print(f"transfer ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds, then "
+        f"{len(s.transfers) * len(s.policies)} zero-shot evaluations", flush=True)
+  runs = {}
+  for i, (env, policy) in enumerate(pairs):
+    print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
+    runs[(env, policy)] = common.train_ppo(out / "runs", env, env_over, policy, policy_over.get(policy, {}),
+                                           s.algo, seed)
+  curves = {pair: common.eval_curve(r.run_dir) for pair, r in runs.items()}
+
+  results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
+             "target_ratio": TARGET_RATIO, "transfers": []}
+  rows = []
+  from tqdm.auto import tqdm
+  for policy in s.policies:
+    for source, target in tqdm(s.transfers, desc=f"zero-shot {policy}"):
+      params, stats = restore_params(runs[(source, policy)], s.algo)
+      zero = zero_shot_returns(params, stats, target, env_over, policy, policy_over.get(policy, {}), s.algo, seed)
+      scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
+      on_source = curves[(source, policy)][1][-1]
+      z, sc, src = common.mean_ci(zero), common.mean_ci(scratch), common.mean_ci(on_source)
+      ratio = float(z[0] / sc[0]) if sc[0] != 0 else float("nan")
+      results["transfers"].append({
+        "policy": policy, "source": source, "target": target, "zero_shot": zero, "scratch": scratch,
+        "source_return": on_source, "zero_shot_ci": z, "scratch_ci": sc, "source_ci": src, "ratio": ratio,
+        "meets_target": bool(ratio >= TARGET_RATIO) if target == "legged18" else None})
+      mark = ("yes" if ratio >= TARGET_RATIO else "no") if target == "legged18" else ""
+      rows.append([policy, source, target, common.format_ci(*src), common.format_ci(*z), common.format_ci(*sc),
+                   f"{ratio:.0%}" if np.isfinite(ratio) else "-", mark])
+
+  # Bars: zero-shot vs scratch per transfer, with the intervals.
+  fig, (ax,) = common.figure(1, size=(max(5.0, 1.6 * len(rows)), 3.6))
+  labels = [f"{t['policy']}\n{t['source']}->{t['target']}" for t in results["transfers"]]
+  x = np.arange(len(labels))
+  for j, (key, name) in enumerate((("zero_shot_ci", "zero-shot"), ("scratch_ci", "from scratch"))):
+    mean = np.array([t[key][0] for t in results["transfers"]])
+    err = np.array([[m - t[key][1], t[key][2] - m] for m, t in zip(mean, results["transfers"])]).T
+    ax.bar(x + (j - 0.5) * 0.38, mean, 0.38, yerr=np.nan_to_num(err), capsize=3, label=name)
+  ax.set_xticks(x, labels, fontsize=7)
+  ax.set_ylabel("final evaluation return")
+  ax.set_title("zero-shot size transfer vs training on the target", fontsize=10)
+  ax.legend(fontsize=7)
+  ax.grid(True, axis="y", alpha=0.3)
+  common.save(fig, out / "transfer.png")
+  fig, axes = common.figure(len(creatures))
+  for ax, c in zip(axes, creatures):
+    common.plot_return_curves(ax, {p: curves[(c, p)] for p in s.policies}, f"{c}: training curves")
+  common.save(fig, out / "curves.png")
+
+  budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
+  md = [f"# Zero-shot size transfer, scale `{scale}`", "",
+        (f"PPO, {budget}, for every run (sources and from-scratch targets alike). Returns: mean over seeds of "
+        "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean. "
+        f"Target: >= {TARGET_RATIO:.0%} of the from-scratch return on legged18."), "",
+        common.markdown_table(["policy", "trained on", "tested on", "return on source", "zero-shot on target",
+                               "from scratch on target", "ratio", f">= {TARGET_RATIO:.0%} on legged18"], rows), "",
+        "Figures: `transfer.png` (zero-shot vs from scratch), `curves.png` (training curves); runs under `runs/`."]
+  if scale == "small":
+    md += ["", "Small scale: far too little training for the numbers to mean anything; it checks the pipeline."]
+  (out / "transfer.md").write_text("\n".join(md) + "\n")
+  common.write_json(out / "results.json", results)
+  print("\n".join(md))
+  return results

@@ -1,0 +1,94 @@
+"""Rollout videos: an untrained creature through MuJoCo's offscreen renderer (OSMesa on CPU), the swarm
+through matplotlib, and a trained run's checkpoint; every video is decoded back and checked."""
+
+import ctypes.util
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+from conftest import ROOT
+from PIL import Image, ImageSequence
+
+from mjx_graphrl import ConfigError
+from mjx_graphrl.render import RenderConfig, load_run, render, untrained
+
+
+def cli(*args, timeout=300):
+  # A subprocess: MuJoCo picks its GL backend once, at import, and other tests import it without one.
+  env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "JAX_PLATFORMS": "cpu",
+         "PYTHONPATH": str(ROOT)}
+  return subprocess.run([sys.executable, "-m", "mjx_graphrl.render", *args], capture_output=True, text=True,
+                        timeout=timeout, cwd=ROOT, env=env, check=False)
+
+
+# MuJoCo's offscreen rendering on a CPU machine needs Debian's libosmesa6 (.ci/run installs it).
+needs_osmesa = pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None,
+                                  reason="libOSMesa not installed: apt-get install -y libosmesa6")
+
+
+def gif_frames(path) -> np.ndarray:
+  with Image.open(path) as im:
+    return np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(im)])
+
+
+def assert_moving_video(frames: np.ndarray, count: int, height: int, width: int):
+  assert frames.shape == (count, height, width, 3), frames.shape
+  assert frames.std() > 5  # not a blank image
+  assert np.abs(frames[1:].astype(int) - frames[0]).max() > 50  # something moved
+
+
+@needs_osmesa
+def test_untrained_creature_renders_with_mujoco_to_mp4(tmp_path):
+  import imageio.v3 as iio
+
+  out = tmp_path / "walk.mp4"
+  result = cli("--untrained", "--env", "legged6", "--policy", "recgcn", "--policy-set", "k=2", "hidden_size=16",
+               "--steps", "6", "--every", "1", "--width", "160", "--height", "120", "--out", str(out))
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert f"wrote {out}: 7 frames" in result.stdout
+  assert_moving_video(iio.imread(out), 7, 120, 160)
+
+
+def test_untrained_swarm_renders_as_a_matplotlib_animation_to_gif(tmp_path):
+  out = tmp_path / "swarm.gif"
+  result = render(untrained("consensus", "consensus", {"num_robots": 8, "topology": "disk"}), out,
+                  RenderConfig(steps=40, every=4, width=200, height=150))
+  assert result["frames"] == 11 and out.stat().st_size > 0
+  assert_moving_video(gif_frames(out), 11, 150, 200)
+
+
+def test_a_trained_multi_seed_ppo_run_renders_from_its_checkpoint(tmp_path):
+  run_dir = tmp_path / "run"
+  args = ["env=consensus", "algo=ppo", "policy=gcn", "policy.hidden_size=8", "algo.num_seeds=2",
+          "algo.total_timesteps=160", "algo.num_envs=8", "algo.num_unrolls=2", "algo.num_minibatches=4",
+          "algo.eval_envs=2", "algo.num_evals=1", "env.episode_length=20", "env.num_robots=4", f"run_dir={run_dir}"]
+  train = subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT, check=False)
+  assert train.returncode == 0, train.stderr[-3000:]
+  # Seed 0 of the vmapped state, with its observation normalizer; shapes as a fresh init's.
+  loaded = load_run(run_dir)
+  fresh = untrained("consensus", "gcn", {"num_robots": 4}, {"hidden_size": 8})
+  assert jax.tree_util.tree_structure(loaded.params) == jax.tree_util.tree_structure(fresh.params)
+  for a, b in zip(jax.tree_util.tree_leaves(loaded.params), jax.tree_util.tree_leaves(fresh.params)):
+    assert a.shape == b.shape
+  assert float(loaded.obs_stats["nodes"].count) > 0 and loaded.squash
+  # Rendered on a bigger swarm than it trained on (graph policies run on any size).
+  out = tmp_path / "swarm.mp4"
+  result = cli(str(run_dir), "--out", str(out), "--steps", "30", "--every", "3", "--width", "200", "--height",
+               "150", "--env-set", "num_robots=12")
+  assert result.returncode == 0, result.stderr[-3000:]
+  import imageio.v3 as iio
+  assert_moving_video(iio.imread(out), 11, 150, 200)
+
+
+def test_bad_input_is_one_line(tmp_path):
+  result = cli("--untrained", "--env", "consensus", "--out", str(tmp_path / "x.avi"), timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == (
+    "error: render: unknown video format '.avi'; valid choices: .gif, .mp4")
+  result = cli(str(tmp_path), "--out", str(tmp_path / "x.gif"), timeout=120)
+  assert result.returncode == 2 and "config.yaml not found" in result.stderr
+  with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
+    RenderConfig(steps=0)

@@ -1,0 +1,107 @@
+"""Each study at small scale through its CLI: the files it writes, and what its tables and numbers say."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+# Unoptimized XLA code generation: these tiny runs are all compilation (half the time on 2 CPU cores).
+FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+
+
+def study(name, out, *extra, timeout=600):
+  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", name, "--scale", "small", "--out", str(out),
+                           *extra], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env, check=False)
+  assert result.returncode == 0, result.stderr[-3000:]
+  return result
+
+
+def assert_ci_contains_mean(mean, low, high):
+  assert np.isfinite(mean) and low <= mean <= high, (mean, low, high)
+
+
+def final_evals(run_dir):
+  rows = [r for r in csv.DictReader((run_dir / "metrics.csv").open()) if r["eval_return"]]
+  return np.array([float(rows[-1][f"eval_return_seed{i}"]) for i in range(2)])
+
+
+def test_locomotion(tmp_path):
+  study("locomotion", tmp_path)
+  out = tmp_path / "locomotion"
+  for name in ("locomotion.md", "locomotion.png", "fig5_3.png", "results.json"):
+    assert (out / name).stat().st_size > 0, name
+  res = json.loads((out / "results.json").read_text())
+  table = (out / "locomotion.md").read_text()
+  assert set(res["runs"]) == {"legged6/mlp", "legged6/recgcn"}
+  for key, r in res["runs"].items():
+    returns = np.array(r["returns"], float)
+    assert returns.shape == (2, 2) and np.isfinite(returns).all()  # 2 evaluations x 2 seeds
+    assert r["final_mean"] == pytest.approx(returns[-1].mean())
+    assert_ci_contains_mean(r["final_mean"], r["final_low"], r["final_high"])
+    env, policy = key.split("/")
+    assert f"| fig5_3 | {env} | {policy} | 2 | {r['final_mean']:.3g} [" in table
+    assert "name: " + policy in (out / "runs" / f"{env}-{policy}" / "config.yaml").read_text()  # renderable
+  verdicts = {c["experiment"]: c["verdict"] for c in res["claims"]}
+  assert set(verdicts) == {"fig5_1", "fig5_3", "fig5_4", "fig5_5"}
+  assert verdicts["fig5_1"] == "not run at this scale"
+  assert verdicts["fig5_3"] in ("holds", "does not hold", "not significant (intervals overlap)")
+
+
+def test_transfer(tmp_path):
+  study("transfer", tmp_path)
+  out = tmp_path / "transfer"
+  for name in ("transfer.md", "transfer.png", "curves.png", "results.json"):
+    assert (out / name).stat().st_size > 0, name
+  res = json.loads((out / "results.json").read_text())
+  (t,) = res["transfers"]
+  assert (t["policy"], t["source"], t["target"]) == ("gcn", "legged6", "legged10")
+  zero, scratch = np.array(t["zero_shot"]), np.array(t["scratch"])
+  assert zero.shape == scratch.shape == (2,) and np.isfinite(zero).all()
+  # The from-scratch column is the target run's own final evaluation, seed by seed.
+  np.testing.assert_allclose(scratch, final_evals(out / "runs" / "legged10-gcn"), rtol=1e-6)
+  np.testing.assert_allclose(t["source_return"], final_evals(out / "runs" / "legged6-gcn"), rtol=1e-6)
+  for key in ("zero_shot_ci", "scratch_ci", "source_ci"):
+    assert_ci_contains_mean(*t[key])
+  assert t["ratio"] == pytest.approx(zero.mean() / scratch.mean())
+  assert "| gcn | legged6 | legged10 | " in (out / "transfer.md").read_text()
+
+
+def test_consensus(tmp_path):
+  study("consensus", tmp_path)
+  out = tmp_path / "consensus"
+  for name in ("consensus.md", "consensus_curves.png", "generalization.png", "imitation_loss.png", "results.json"):
+    assert (out / name).stat().st_size > 0, name
+  res = json.loads((out / "results.json").read_text())
+  table = (out / "consensus.md").read_text()
+  cells = {(c["topology"], c["N"]): c for c in res["cells"]}
+  assert set(cells) == {("complete", 6), ("cycle", 6), ("line", 6), ("weak", 6), ("complete", 20), ("random", 20),
+                        ("disk", 20)}
+  for (topology, n), c in cells.items():
+    assert f"| {topology} | {n} | " in table
+    for m in ("dagger", "bc", "ppo"):
+      assert len(c[m]["ratio_per_seed"]) == 2 and 0 <= c[m]["reached"] <= 1
+      if c[m]["ratio"] is not None and c[m]["ratio_low"] is not None:
+        assert_ci_contains_mean(c[m]["ratio"], c[m]["ratio_low"], c[m]["ratio_high"])
+  # Imitation learns the expert: consensus on complete graphs, at the training size and beyond, about as fast.
+  for n in (6, 20):
+    assert cells[("complete", n)]["expert_reached"] == 1.0
+    for m in ("dagger", "bc"):
+      assert cells[("complete", n)][m]["reached"] == 1.0, (n, m)
+      assert 0.5 < cells[("complete", n)][m]["ratio"] < 1.5, (n, m)
+  assert res["target_verdict"].startswith("not evaluated")
+  assert (out / "runs" / "consensus-consensus" / "checkpoints").is_dir()
+
+
+def test_bad_names_exit_2():
+  env = {**os.environ, "PYTHONPATH": str(ROOT)}
+  for args, message in ((["swim"], "error: unknown study 'swim'; valid choices: locomotion, transfer, consensus"),
+                        (["consensus", "--scale", "huge"], "error: unknown scale 'huge'; valid choices: small, full")):
+    result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,
+                            timeout=120, cwd=ROOT, env=env, check=False)
+    assert result.returncode == 2 and result.stderr.strip() == message, result.stderr
