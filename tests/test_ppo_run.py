@@ -118,8 +118,9 @@ def test_two_devices_match_one():
 
 
 def test_bad_sharding_and_names_are_rejected():
+  import jax
+
   from mjx_graphrl import ConfigError
   from mjx_graphrl.algos.ppo import device_sharding
-  import jax
   with pytest.raises(ConfigError, match="does not split over 2 devices"):
     device_sharding(7, devices=[jax.devices()[0]] * 2)
