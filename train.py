@@ -49,7 +49,7 @@ ALGOS = ("imitation", "ppo")
 
 def launch(raw: dict, resolved_yaml: str) -> None:
   """Build env, policy and algorithm config from the composed dict, then train."""
-  from mjx_graphrl.algos.imitation import ImitationConfig, run_imitation
+  from mjx_graphrl.algos.imitation import ImitationConfig
   from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.config import build_config
   from mjx_graphrl.envs import make_env
@@ -84,6 +84,7 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   run_dir.mkdir(parents=True, exist_ok=True)
   (run_dir / "config.yaml").write_text(resolved_yaml)
   if algo_name == "imitation":
+    from mjx_graphrl.algos.imitation_run import run_imitation
     run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)
   else:
     from mjx_graphrl.algos.ppo_run import run_ppo

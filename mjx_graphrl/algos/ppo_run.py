@@ -1,5 +1,6 @@
 """The impure outer loop of PPO: jitted chunks of updates between evaluations, progress bar,
-metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C (stop after the chunk in flight, checkpoint, exit cleanly)."""
+metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C (stop after the chunk in flight,
+checkpoint, exit cleanly)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
 from mjx_graphrl import checkpoint
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
@@ -46,8 +48,6 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
   resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
   """
-  from tqdm.auto import tqdm
-
   run_dir = Path(run_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   env = make_env(env_name, **env_overrides)

@@ -1,0 +1,89 @@
+"""The impure outer loop of imitation: jitted chunks of iterations, progress bar, metrics.csv, a
+checkpoint, Ctrl-C, and the final expert-vs-policy evaluation table and figures."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import jax
+from tqdm.auto import tqdm
+
+from mjx_graphrl import checkpoint, plots
+from mjx_graphrl.algos.evaluate import consensus_evaluation, format_consensus_table
+from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.interrupt import StopRequest
+from mjx_graphrl.logger import CsvLogger, unstack
+from mjx_graphrl.policies import make_policy
+
+
+def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str,
+                  policy_overrides: dict, config: ImitationConfig) -> dict:
+  """Train by imitation, evaluate expert vs policy on every topology and size, write the run dir.
+
+  Writes metrics.csv, checkpoints/<iteration>/, eval.md, eval.csv, consensus.png and loss.png under
+  run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics}. Ctrl-C stops
+  after the chunk in flight, saves a checkpoint and still evaluates what was learned (a second
+  Ctrl-C aborts).
+  """
+  run_dir = Path(run_dir)
+  run_dir.mkdir(parents=True, exist_ok=True)
+  env = make_env(env_name, **env_overrides)
+  policy = make_policy(policy_name, env, **policy_overrides)
+  init, update, _ = make_imitation(config, env, policy)
+
+  def chunk(state, length: int):
+    return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
+
+  chunk = jax.jit(chunk, static_argnums=1)
+  state = jax.jit(init)(jax.random.PRNGKey(seed))
+  logger = CsvLogger(run_dir / "metrics.csv")
+  steps_per_iteration = config.num_envs * config.rollout_length
+  history, last, t0 = [], {}, time.perf_counter()
+  bar = tqdm(total=config.num_iterations, desc=f"imitation ({config.mode}) {policy_name}", unit="it")
+  with StopRequest() as stop:
+    try:
+      while int(state.iteration) < config.num_iterations and not stop.requested:
+        length = min(config.iterations_per_chunk, config.num_iterations - int(state.iteration))
+        state, metrics = chunk(state, length)
+        rows = unstack(jax.device_get(metrics))
+        elapsed = time.perf_counter() - t0
+        for row in rows:
+          row["env_steps"] = row["iteration"] * steps_per_iteration
+          row["wall_s"] = elapsed
+        logger.write(rows)
+        history += rows
+        last = rows[-1]
+        bar.update(length)
+        bar.set_postfix(loss=f"{last['loss']:.2e}", beta=f"{last['beta']:.2f}",
+                        steps_s=f"{last['env_steps'] / elapsed:.3g}")
+    finally:
+      bar.close()
+      checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
+  interrupted = stop.requested
+
+  if history:
+    plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],
+                      run_dir / "loss.png", "imitation loss (MSE to expert)", log=True)
+  base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
+  print(f"evaluating expert vs {policy_name} on {len(config.eval_topologies)} topologies x "
+        f"N in {list(config.eval_sizes)} ...", flush=True)
+  rows, curves = consensus_evaluation(base_env, policy_name, policy_overrides, state.params,
+                                      config.eval_topologies, config.eval_sizes, config.eval_envs,
+                                      config.eval_steps, jax.random.PRNGKey(seed + 1))
+  table = format_consensus_table(rows)
+  (run_dir / "eval.md").write_text(table + "\n")
+  with (run_dir / "eval.csv").open("w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+  plots.plot_consensus_curves(curves, run_dir / "consensus.png",
+                              f"{policy_name} ({config.mode}) trained on N={env.num_robots}")
+  print(table)
+  status = "interrupted" if interrupted else "done"
+  print(f"{status}: {int(state.iteration)} iterations, {int(state.iteration) * steps_per_iteration} env steps, "
+        f"final loss {last.get('loss', float('nan')):.3e}, skipped updates {int(state.skipped)}, "
+        f"{time.perf_counter() - t0:.0f} s; run dir {run_dir}")
+  return {"rows": rows, "metrics": last, "interrupted": interrupted}
