@@ -133,6 +133,17 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
 
 
+def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: dict, algo, seed: int):
+  """`train_ppo` for each (env, policy) in `pairs`, with progress lines. Returns (runs, curves):
+  {(env, policy): PPORun} and {(env, policy): eval_curve of that run}."""
+  runs = {}
+  for i, (env, policy) in enumerate(pairs):
+    print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
+    runs[(env, policy)] = train_ppo(runs_dir, env, env_overrides, policy, policy_overrides.get(policy, {}),
+                                    algo, seed)
+  return runs, {pair: eval_curve(r.run_dir) for pair, r in runs.items()}
+
+
 def eval_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
   """The deterministic evaluations of a PPO run: env steps [E] and per-seed returns [E, S]."""
   rows = list(csv.DictReader((Path(run_dir) / "metrics.csv").open()))

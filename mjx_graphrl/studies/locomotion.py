@@ -83,12 +83,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   pairs = list(dict.fromkeys((EXPERIMENTS[e][1], p) for e in s.experiments for p in EXPERIMENTS[e][2]))
   print(f"locomotion ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds x "
         f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps", flush=True)
-  runs = {}
-  for i, (env, policy) in enumerate(pairs):
-    print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
-    runs[(env, policy)] = common.train_ppo(out / "runs", env, env_over, policy, policy_over.get(policy, {}),
-                                           s.algo, seed)
-  curves = {pair: common.eval_curve(r.run_dir) for pair, r in runs.items()}
+  runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed)
 
   results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
              "runs": {}, "experiments": {}, "claims": []}
