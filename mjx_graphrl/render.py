@@ -147,8 +147,8 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
     raise ConfigError(f"render: unknown algorithm '{algo_name}' in {run_dir}/config.yaml")
   env = make_env(env_name, **{**env_cfg, **(env_overrides or {})}) if env_overrides else train_env
   policy = make_policy(policy_name, env, **policy_cfg) if env_overrides else policy
-  if stats is not None and env_overrides:
-    stats = {k: v for k, v in stats.items() if k != "state"}  # flat-obs stats are size-specific
+  if stats is not None and "state" in stats and stats["state"].mean.shape[-1] != env.observation_size:
+    stats = {k: v for k, v in stats.items() if k != "state"}  # flat-obs stats of another size
   return LoadedPolicy(env_name, env, policy, params, stats, squash)
 
 

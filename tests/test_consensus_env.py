@@ -182,3 +182,15 @@ def test_bad_values_raise_one_line_config_errors(overrides, fragment):
 def test_unknown_env_name_lists_choices():
   with pytest.raises(ConfigError, match="unknown env 'swarm'; valid choices: .*consensus"):
     make_env("swarm")
+
+
+def test_auto_reset_keeps_the_time_limit_flag_of_the_ending_step():
+  env = AutoReset(make_env("consensus", num_robots=3, episode_length=2))
+  s = env.reset(jax.random.PRNGKey(0))
+  s = env.step(s, jnp.zeros(6))
+  assert float(s.done) == 0.0 and float(s.info["truncation"]) == 0.0
+  s = env.step(s, jnp.zeros(6))
+  # The episode hit its limit: done and truncation both say so, while the state is already reset.
+  assert float(s.done) == 1.0 and float(s.info["truncation"]) == 1.0 and int(s.info["steps"]) == 0
+  s = env.step(s, jnp.zeros(6))
+  assert float(s.info["truncation"]) == 0.0

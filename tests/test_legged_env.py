@@ -146,7 +146,14 @@ def test_domain_randomization_differs_per_env(randomized):
   assert bool(jnp.all((mass >= 0.7) & (mass <= 1.3))) and not np.allclose(mass[0], mass[1])
   feet = [mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, f"foot{i}") for i in range(6)]
   assert not np.allclose(friction[0, feet], friction[1, feet])
-  np.testing.assert_array_equal(np.delete(np.asarray(friction), feet, axis=1), 1.0)
+  floor = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+  np.testing.assert_allclose(np.asarray(friction[:, floor]), 0.7)
+  np.testing.assert_array_equal(np.delete(np.asarray(friction), feet + [floor], axis=1), 1.0)
+  # A contact uses the larger friction of its geoms: with the floor at the lowest draw, each foot's
+  # own scale is what acts, so some contacts really get less friction than the unrandomized 1.
+  effective = np.maximum(np.asarray(friction[:, feet]), np.asarray(friction[:, floor])[:, None])
+  np.testing.assert_allclose(effective, np.asarray(friction[:, feet]))
+  assert effective.min() < 1.0
   # The same start and action under the two envs' physics give different motion.
   same = jax.tree_util.tree_map(lambda x: jnp.stack([x[0], x[0]]), states)
   same = same.replace(info={**same.info, "mass_scale": mass, "friction_scale": friction})

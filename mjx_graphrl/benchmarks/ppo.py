@@ -79,26 +79,35 @@ def raw_steps_per_s(env, num_envs: int, steps: int = 50, calls: int = 60) -> flo
   return 20 * steps * num_envs / (time.perf_counter() - t)
 
 
-def brax_baseline(num_timesteps: int, num_evals: int) -> dict:
-  """Brax's PPO trainer on its ant with the same settings; steady rate between evaluations after the
-  first two (its warm-up), wall with compile."""
+def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_evals: int, hidden: tuple[int, ...]) -> dict:
+  """Brax's PPO trainer on its ant with the same settings and the same networks as ours (policy and
+  value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: the mean of Brax's
+  own training/sps (training only, evaluations excluded, as ours) after `warmup_evals` evaluations;
+  wall with compile."""
+  import functools
+
   from brax import envs as brax_envs
+  from brax.training.agents.ppo import networks as brax_networks
   from brax.training.agents.ppo import train as brax_ppo
 
   from mjx_graphrl.envs.legged import ensure_brax_compat
   ensure_brax_compat()
   stamps = []
+  factory = functools.partial(brax_networks.make_ppo_networks, policy_hidden_layer_sizes=hidden,
+                              value_hidden_layer_sizes=hidden, activation=jax.nn.swish)
   t0 = time.perf_counter()
-  _, _, metrics = brax_ppo.train(
+  brax_ppo.train(
     environment=brax_envs.get_environment("ant", backend="mjx"), num_timesteps=num_timesteps,
     num_evals=num_evals, reward_scaling=10, episode_length=1000, normalize_observations=True, action_repeat=1,
     unroll_length=5, num_minibatches=32, num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4,
-    entropy_cost=1e-2, num_envs=4096, batch_size=2048, seed=0,
-    progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), float(m["eval/episode_reward"]))))
+    entropy_cost=1e-2, num_envs=num_envs, batch_size=2048, seed=0, network_factory=factory,
+    deterministic_eval=True,
+    progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), dict(m))))
   wall = time.perf_counter() - t0
-  (s0, t_a, _), (s1, t_b, reward) = stamps[min(2, len(stamps) - 2)], stamps[-1]
-  return {"wall_s": wall, "steady_steps_per_s": (s1 - s0) / (t_b - t_a), "reward": reward,
-          "first_eval_s": stamps[1][1] - t0 if len(stamps) > 1 else float("nan")}
+  sps = [float(m["training/sps"]) for _, _, m in stamps[warmup_evals:] if "training/sps" in m]
+  return {"wall_s": wall, "steady_steps_per_s": sum(sps) / len(sps) if sps else float("nan"),
+          "reward": float(stamps[-1][2]["eval/episode_reward"]), "env_steps": int(stamps[-1][0]),
+          "first_eval_s": stamps[0][1] - t0}
 
 
 def main(argv: list[str]) -> int:
@@ -121,14 +130,16 @@ def main(argv: list[str]) -> int:
   if "brax" in args.parts:
     ant = make_env("ant")
     cfg = PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps, eval_envs=128)
-    ours = train_timed(cfg, ant, make_policy("mlp", ant, hidden_sizes=(256, 256), activation="swish"),
+    hidden = (256, 256)
+    ours = train_timed(cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
                        args.chunks, args.warmup_chunks)
-    brax = brax_baseline(args.ant_steps, args.chunks)
+    brax = brax_baseline(args.ant_steps, args.chunks, n_env, args.warmup_chunks, hidden)
     rows.append({"benchmark": "ppo_vs_brax_ant", "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
+                 "ours_env_steps": ours["env_steps"], "brax_env_steps": brax["env_steps"],
                  "throughput_ratio": ours["steady_steps_per_s"] / brax["steady_steps_per_s"],
-                 "env_steps": args.ant_steps, **info})
+                 **info})
     write_jsonl(rows[-1:], args.out)
 
   if "policies" in args.parts:

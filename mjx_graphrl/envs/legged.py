@@ -199,6 +199,7 @@ class LeggedEnv(Env):
     self._contact_rows = (np.asarray(contact.efc_address)[:, None] + np.arange(rows[0] if rows.size else 0))
     self._data0 = data0
     self._foot_geoms = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"foot{leg}") for leg in range(L)])
+    self._floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
 
   # -- properties ----------------------------------------------------------------------------------
   @property
@@ -261,7 +262,9 @@ class LeggedEnv(Env):
       r = cfg.randomize_friction
       scale = jnp.ones((m.ngeom,)).at[self._foot_geoms].set(
         jax.random.uniform(k_fric, (self.num_legs,), minval=1 - r, maxval=1 + r))
-      out["friction_scale"] = scale
+      # A contact takes the larger friction of its two geoms: lowering the floor's to the smallest
+      # possible draw makes each foot's own (scaled) friction the one that acts, below 1 too.
+      out["friction_scale"] = scale.at[self._floor_geom].set(1 - r)
     return out
 
   def _model(self, info: dict) -> mjx.Model:

@@ -18,8 +18,9 @@ def select(mask: jax.Array, on_true, on_false):
 class AutoReset(Env):
   """Wraps a single env: `step` returns the reset state (with fresh key) where `done`.
 
-  reward, done and metrics stay those of the step that ended the episode, as in Brax, so that the
-  terminal transition is learned from and logged; obs, pipeline_state and info are the new episode's.
+  reward, done, metrics and info["truncation"] stay those of the step that ended the episode, as in
+  Brax, so that the terminal transition is learned from (bootstrapped where it was only a time limit)
+  and logged; obs, pipeline_state and the rest of info are the new episode's.
   A true reset (not a stored first state) keeps random topologies and initial states varied.
   """
 
@@ -52,8 +53,11 @@ class AutoReset(Env):
     state = self.env.step(state, action)
     fresh = self.env.reset(state.info["rng"])
     done = state.done > 0
+    fresh_info = dict(fresh.info)
+    if "truncation" in state.info:  # like done, it describes the step that ended: learners need it
+      fresh_info["truncation"] = state.info["truncation"]
     return state.replace(
       pipeline_state=select(done, fresh.pipeline_state, state.pipeline_state),
       obs=select(done, fresh.obs, state.obs),
-      info=select(done, fresh.info, {**state.info, "rng": fresh.info["rng"]}),
+      info=select(done, fresh_info, {**state.info, "rng": fresh.info["rng"]}),
     )

@@ -128,6 +128,13 @@ def evaluate_grid(cells, params, stats, num_envs: int, steps: int, key: jax.Arra
   return out
 
 
+def _meets_target(cell: dict, method: str) -> bool:
+  """Within TARGET_RATIO of the expert's consensus time, and reaching consensus in at least as many
+  episodes as the expert (a policy fast on the few episodes it solves does not count)."""
+  ratio, reached = cell[method]["ratio"], cell[method]["reached"]
+  return bool(np.isfinite(ratio) and ratio <= TARGET_RATIO and reached >= cell["expert_reached"])
+
+
 def ratio_per_seed(expert_ct: np.ndarray, policy_ct: np.ndarray) -> np.ndarray:
   """Mean over episodes of policy / expert consensus time [S], over episodes where both reached it
   (NaN for a seed with none)."""
@@ -186,8 +193,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
 
   target = [c for c in results["cells"] if c["N"] == 100 and c["topology"] != "weak"]
   verdict = ("not evaluated at this scale (no N = 100 cells)" if not target else
-             ", ".join(f"{m}: " + ("met" if all(np.isfinite(c[m]["ratio"]) and c[m]["ratio"] <= TARGET_RATIO
-                                                for c in target) else "not met") for m in METHODS))
+             ", ".join(f"{m}: " + ("met" if all(_meets_target(c, m) for c in target) else "not met") for m in METHODS))
   results["target_verdict"] = verdict
   _figures(out, grid, k, losses, results)
   md = [f"# Swarm consensus (seed 000), scale `{scale}`", "",
