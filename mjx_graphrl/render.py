@@ -381,7 +381,11 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
   else:
     raise ConfigError(f"render: env '{loaded.env_name}' has no MuJoCo model or swarm positions to draw")
   write_video(frames, out, config.fps)
-  return {"path": out, "frames": len(frames), "return": float(np.sum(traj["reward"][1:])), "every": every}
+  # The episode's return: rewards up to and including the step that ended it (the rollout goes on).
+  done = np.asarray(traj["done"][1:])
+  alive = np.concatenate([[1.0], 1.0 - np.minimum(np.cumsum(done)[:-1], 1.0)])
+  return {"path": out, "frames": len(frames), "return": float(np.sum(np.asarray(traj["reward"][1:]) * alive)),
+          "every": every}
 
 
 # -- CLI -----------------------------------------------------------------------------------------------

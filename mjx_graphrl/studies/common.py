@@ -28,8 +28,9 @@ def mean_ci(values, axis: int = -1, level: float = LEVEL) -> tuple[np.ndarray, n
   n = np.sum(np.isfinite(x), axis=axis)
   with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN seeds: a NaN mean is the answer
-    mean = np.nanmean(np.where(np.isfinite(x), x, np.nan), axis=axis) if x.size else np.nan
-    sd = np.nanstd(x, axis=axis, ddof=1) if np.max(n, initial=0) > 1 else np.full_like(mean, np.nan)
+    finite = np.where(np.isfinite(x), x, np.nan)  # +-inf seeds are left out like NaN ones, in both
+    mean = np.nanmean(finite, axis=axis) if x.size else np.nan
+    sd = np.nanstd(finite, axis=axis, ddof=1) if np.max(n, initial=0) > 1 else np.full_like(mean, np.nan)
     half = stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1)) * sd / np.sqrt(np.maximum(n, 1))
   half = np.where(n > 1, half, np.nan)
   return mean, mean - half, mean + half
