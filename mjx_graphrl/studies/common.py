@@ -60,6 +60,15 @@ def _plain(value):
   return value
 
 
+def write_report(out: Path, name: str, md: list[str], results: dict) -> None:
+  """A study's outputs: <out>/<name>.md from the markdown lines, <out>/results.json, and the
+  markdown echoed to the terminal."""
+  text = "\n".join(md)
+  (Path(out) / f"{name}.md").write_text(text + "\n")
+  write_json(Path(out) / "results.json", results)
+  print(text)
+
+
 def write_json(path: str | Path, data: Any) -> None:
   def default(o):
     if isinstance(o, np.generic):

@@ -211,9 +211,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         "(time ratio per cell), `imitation_loss.png` (BC vs DAgger); the PPO run is under `runs/`.")]
   if scale == "small":
     md += ["", "Small scale: short training and few episodes; it checks the pipeline."]
-  (out / "consensus.md").write_text("\n".join(md) + "\n")
-  common.write_json(out / "results.json", results)
-  print("\n".join(md))
+  common.write_report(out, "consensus", md, results)
   return results
 
 

@@ -127,7 +127,5 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         "Figures: `locomotion.png` (all panels) and one `<experiment>.png` each; run directories under `runs/`."]
   if scale == "small":
     md += ["", "Small scale: far too little training for the verdicts to mean anything; it checks the pipeline."]
-  (out / "locomotion.md").write_text("\n".join(md) + "\n")
-  common.write_json(out / "results.json", results)
-  print("\n".join(md))
+  common.write_report(out, "locomotion", md, results)
   return results

@@ -148,7 +148,5 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         "Figures: `transfer.png` (zero-shot vs from scratch), `curves.png` (training curves); runs under `runs/`."]
   if scale == "small":
     md += ["", "Small scale: far too little training for the numbers to mean anything; it checks the pipeline."]
-  (out / "transfer.md").write_text("\n".join(md) + "\n")
-  common.write_json(out / "results.json", results)
-  print("\n".join(md))
+  common.write_report(out, "transfer", md, results)
   return results
