@@ -53,6 +53,12 @@ class Env(abc.ABC):
   def observation_size(self) -> int:
     """Length of `obs["state"]`, the flat observation."""
 
+  def restart(self, state: State) -> State:
+    """The first state of the next episode, for `AutoReset` (which calls it every step, for every
+    env, and keeps it only where `done`). Default: a true reset from `state.info["rng"]`; envs whose
+    reset is costly may return a stored first state instead (as Brax's AutoResetWrapper does)."""
+    return self.reset(state.info["rng"])
+
   @property
   def has_expert(self) -> bool:
     """Whether `expert_action(state)` exists, which imitation learning needs."""

@@ -62,7 +62,21 @@ class BraxEnv(Env):
   def reset(self, key: jax.Array) -> State:
     key, k = jax.random.split(key)
     zero = jnp.zeros(())
-    return self._wrap(self.env.reset(k), {"rng": key, "steps": jnp.zeros((), jnp.int32), "truncation": zero})
+    s = self.env.reset(k)
+    # Kept for `restart`: the episode's first physics state, observation and Brax info.
+    first = {"pipeline_state": s.pipeline_state, "obs": s.obs, "brax": s.info}
+    return self._wrap(s, {"rng": key, "steps": jnp.zeros((), jnp.int32), "truncation": zero, "first": first})
+
+  def restart(self, state: State) -> State:
+    """The stored first state of this env's first episode, as Brax's own AutoResetWrapper restarts
+    (so the PPO-vs-Brax benchmark compares like with like): Brax's reset runs a full mjx forward,
+    which on every step of every env cost ~70% on top of the ant's step (2-core CPU, 128 envs)."""
+    first = state.info["first"]
+    zero = jnp.zeros(())
+    metrics = jax.tree_util.tree_map(jnp.zeros_like, state.metrics)
+    info = {**state.info, "rng": jax.random.split(state.info["rng"])[0], "steps": jnp.zeros((), jnp.int32),
+            "truncation": zero, "brax": first["brax"]}
+    return State(first["pipeline_state"], {"state": first["obs"]}, zero, zero, metrics, info)
 
   def step(self, state: State, action: jax.Array) -> State:
     from brax.envs.base import State as BraxState

@@ -21,7 +21,9 @@ class AutoReset(Env):
   reward, done, metrics and info["truncation"] stay those of the step that ended the episode, as in
   Brax, so that the terminal transition is learned from (bootstrapped where it was only a time limit)
   and logged; obs, pipeline_state and the rest of info are the new episode's.
-  A true reset (not a stored first state) keeps random topologies and initial states varied.
+  The new episode comes from `env.restart(state)`: a true reset for the swarm and the creatures
+  (random topologies and initial states stay varied; their resets are cheap), Brax's stored first
+  state for Brax's envs (`envs/brax_adapter.py`).
   """
 
   def __init__(self, env: Env):
@@ -49,9 +51,12 @@ class AutoReset(Env):
   def reset(self, key: jax.Array) -> State:
     return self.env.reset(key)
 
+  def restart(self, state: State) -> State:
+    return self.env.restart(state)
+
   def step(self, state: State, action: jax.Array) -> State:
     state = self.env.step(state, action)
-    fresh = self.env.reset(state.info["rng"])
+    fresh = self.env.restart(state)
     done = state.done > 0
     fresh_info = dict(fresh.info)
     if "truncation" in state.info:  # like done, it describes the step that ended: learners need it
