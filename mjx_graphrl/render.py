@@ -209,9 +209,11 @@ def rollout(loaded: LoadedPolicy, steps: int, key: jax.Array) -> dict[str, np.nd
 # -- frames --------------------------------------------------------------------------------------------
 
 _FLOOR_ASSETS = """<asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.75 0.82 0.75" rgb2="0.62 0.70 0.62" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.75 0.82 0.75" rgb2="0.62 0.70 0.62"
+             width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.95 0.97 1" width="256" height="256"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.95 0.97 1"
+             width="256" height="256"/>
   </asset>
   <worldbody>"""
 

@@ -79,7 +79,8 @@ def raw_steps_per_s(env, num_envs: int, steps: int = 50, calls: int = 60) -> flo
   return 20 * steps * num_envs / (time.perf_counter() - t)
 
 
-def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_evals: int, hidden: tuple[int, ...]) -> dict:
+def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_evals: int,
+                  hidden: tuple[int, ...]) -> dict:
   """Brax's PPO trainer on its ant with the same settings and the same networks as ours (policy and
   value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: the mean of Brax's
   own training/sps (training only, evaluations excluded, as ours) after `warmup_evals` evaluations;

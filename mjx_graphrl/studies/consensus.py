@@ -176,7 +176,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   for (topology, n), g in grid.items():
     cell = {"topology": topology, "N": n, "seen": n == 6 and topology in TRAIN_ENV["topology"],
             "expert_reached": float(np.mean(g["expert_ct"] > 0)),
-            "expert_time": float(np.mean(g["expert_ct"][g["expert_ct"] > 0])) if (g["expert_ct"] > 0).any() else math.nan}
+            "expert_time": (float(np.mean(g["expert_ct"][g["expert_ct"] > 0])) if (g["expert_ct"] > 0).any()
+                            else math.nan)}
     row = [topology, n, "yes" if cell["seen"] else "no",
            "-" if math.isnan(cell["expert_time"]) else f"{cell['expert_time']:.2f} ({cell['expert_reached']:.0%})"]
     for i, m in enumerate(METHODS):

@@ -100,7 +100,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     results["experiments"][key] = {"title": title, "env": env, "policies": list(policies)}
     for p in policies:
       r = results["runs"][f"{env}/{p}"]
-      rows.append([key, env, p, len(r["returns"][-1]), common.format_ci(r["final_mean"], r["final_low"], r["final_high"])])
+      ci = common.format_ci(r["final_mean"], r["final_low"], r["final_high"])
+      rows.append([key, env, p, len(r["returns"][-1]), ci])
   common.save(fig, out / "locomotion.png")
   for key in s.experiments:  # one figure per experiment as well, as the seed's
     title, env, policies = EXPERIMENTS[key]
