@@ -61,6 +61,14 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   # Validate everything (names, values, combinations) before anything is traced.
   if algo_name not in ALGOS:
     raise ConfigError(f"unknown algorithm name '{algo_name}'; valid choices: {', '.join(ALGOS)}")
+  dist = dict(raw.get("distributed") or {})
+  if dist.pop("enabled", False):
+    if algo_name != "ppo":
+      raise ConfigError(f"distributed runs train with algo=ppo only, not algo={algo_name}")
+    if not (raw.get("run_dir") or raw.get("resume")):
+      raise ConfigError("distributed: give run_dir=<path all processes share> (a dated default would differ)")
+    from mjx_graphrl import multihost
+    multihost.initialize(**dist)  # before any JAX computation, so that jax.devices() spans all hosts
   env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, env, **policy_cfg)
   if algo_name == "imitation":
@@ -75,14 +83,16 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   else:
     from mjx_graphrl.algos.ppo_run import sharding_for
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
-    sharding_for(config)  # the batch must split over the local devices
+    sharding_for(config)  # the batch must split over the devices
     if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
       raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 
   default_dir = f"runs/{env_name}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
-  (run_dir / "config.yaml").write_text(resolved_yaml)
+  import jax
+  if jax.process_index() == 0:
+    (run_dir / "config.yaml").write_text(resolved_yaml)
   if algo_name == "imitation":
     from mjx_graphrl.algos.imitation_run import run_imitation
     run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)

@@ -13,6 +13,16 @@ resume: null
 # null = runs/<env>-<policy>-<algo>-<date>-<time>.
 run_dir: null
 
+# Multi-host PPO (jax.distributed): start train.py once per host with the same overrides plus
+# distributed.enabled=true and a run_dir all hosts share; the env batch is sharded over every
+# device of every host. Leave the three below null where JAX detects the cluster (SLURM, Open MPI,
+# Kubernetes), else give process 0's host:port, the number of processes and each one's rank.
+distributed:
+  enabled: false
+  coordinator_address: null
+  num_processes: null
+  process_id: null
+
 # train.py makes its own run directory: Hydra writes nothing and does not chdir.
 hydra:
   run:

@@ -2,7 +2,8 @@
 
 The state is stored as its flat list of leaves (by position), skipping zero-size arrays (mjx.Data
 has some, and orbax refuses them); `restore` rebuilds the tree from a `like` state of the same
-structure, which supplies those empty leaves.
+structure, which supplies those empty leaves. In a multi-process run every process calls `save`
+(orbax writes once, from process 0, into a directory all of them share) and `restore`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from mjx_graphrl import multihost
+
 
 def _stored(leaves) -> dict[str, np.ndarray]:
   return {f"leaf_{i:05d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
@@ -25,9 +28,9 @@ def save(directory: str | Path, step: int, state: Any, keep: int | None = None) 
   older checkpoints beyond the newest `keep` are deleted."""
   path = Path(directory).absolute() / str(step)
   checkpointer = ocp.StandardCheckpointer()
-  checkpointer.save(path, _stored(jax.tree_util.tree_leaves(jax.device_get(state))), force=True)
+  checkpointer.save(path, _stored(jax.tree_util.tree_leaves(multihost.to_host(state))), force=True)
   checkpointer.wait_until_finished()
-  if keep:
+  if keep and multihost.is_main():
     steps = sorted(int(p.name) for p in path.parent.glob("*") if p.name.isdigit())
     for old in steps[:-keep]:
       shutil.rmtree(path.parent / str(old), ignore_errors=True)
@@ -43,7 +46,7 @@ def latest(directory: str | Path) -> Path | None:
 
 def restore(path: str | Path, like: Any) -> Any:
   """Read a checkpoint back into the structure (and dtypes) of `like`."""
-  leaves, treedef = jax.tree_util.tree_flatten(jax.device_get(like))
+  leaves, treedef = jax.tree_util.tree_flatten(multihost.to_host(like))
   stored = ocp.StandardCheckpointer().restore(Path(path).absolute(), _stored(leaves))
   restored = [stored.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]
   return jax.tree_util.tree_unflatten(treedef, [np.asarray(r, dtype=np.asarray(x).dtype)

@@ -47,9 +47,12 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
 @pytest.mark.parametrize("arg,expected", [
   ("env.num_robots=1", "error: consensus: num_robots must be an integer >= 2, got 1"),
   ("env.topology=star", "error: consensus: unknown topology 'star'; valid choices: complete, cycle"),
+  ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),
+  ("algo=ppo run_dir=x distributed.enabled=true distributed.num_processes=2",
+   "error: distributed: give coordinator_address, num_processes and process_id together"),
 ])
 def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
-  result = train(arg, timeout=120)
+  result = train(*arg.split(), timeout=120)
   assert result.returncode == 2
   assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
   assert result.stderr.startswith(expected), result.stderr

@@ -124,3 +124,53 @@ def test_bad_sharding_and_names_are_rejected():
   from mjx_graphrl.algos.ppo import device_sharding
   with pytest.raises(ConfigError, match="does not split over 2 devices"):
     device_sharding(7, devices=[jax.devices()[0]] * 2)
+
+
+MULTI_ARGS = ["algo=ppo", "policy=gcn", "policy.hidden_size=8", "algo.num_envs=8", "algo.num_unrolls=2",
+              "algo.num_minibatches=4", "algo.update_epochs=2", "algo.eval_envs=4", "algo.distribution=normal",
+              "algo.reward_scaling=1.0", "env.num_robots=4", "env.episode_length=20",
+              "env.dt=0.05", "env.topology=complete"]
+
+
+def free_port():
+  import socket
+  with socket.socket() as s:
+    s.bind(("localhost", 0))
+    return s.getsockname()[1]
+
+
+def train_processes(run_dir, timesteps, processes, *extra):
+  """train.py as `processes` jax.distributed processes of one CPU device each (or, for 1, one
+  process with 2 forced CPU devices); returns each process's stdout."""
+  args = [*MULTI_ARGS, f"algo.total_timesteps={timesteps}", f"run_dir={run_dir}", *extra]
+  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
+  if processes == 1:
+    cmds = [(args, {**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})]
+  else:
+    port = free_port()
+    cmds = [([*args, "distributed.enabled=true", f"distributed.coordinator_address=localhost:{port}",
+              f"distributed.num_processes={processes}", f"distributed.process_id={i}"], env)
+            for i in range(processes)]
+  procs = [subprocess.Popen([sys.executable, str(ROOT / "train.py"), *a], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=e) for a, e in cmds]
+  outs = [p.communicate(timeout=300) for p in procs]
+  for p, (_, err) in zip(procs, outs):
+    assert p.returncode == 0, err[-3000:]
+  return [out for out, _ in outs]
+
+
+def test_two_processes_train_and_resume_like_one_process_with_two_devices(tmp_path):
+  """Multi-host through jax.distributed (2 CPU processes on localhost, one device each): the same
+  global computation as one process with 2 devices, including a stop and a resume."""
+  train_processes(tmp_path / "one", 4 * 80, 1, "algo.num_evals=2")  # evaluations after updates 2, 4
+  multi = tmp_path / "multi"
+  outs = train_processes(multi, 2 * 80, 2, "algo.num_evals=1")  # stops after update 2
+  assert "done: consensus gcn, 160 env steps" in outs[0] and "done:" not in outs[1]  # process 0 reports
+  assert [p.name for p in (multi / "checkpoints").iterdir()] == ["2"]
+  train_processes(multi, 4 * 80, 2, "algo.num_evals=2", f"resume={multi}")
+  one, two = read_rows(tmp_path / "one" / "metrics.csv"), read_rows(multi / "metrics.csv")
+  assert [int(r["update"]) for r in two] == [1, 2, 3, 4]  # one writer: no row twice
+  for a, b in zip(one, two):
+    for k in a:
+      if k not in TIMING and a[k]:
+        np.testing.assert_allclose(float(b[k]), float(a[k]), rtol=1e-4, atol=1e-5, err_msg=k)

@@ -307,9 +307,10 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
 
 
 def device_sharding(num_envs: int, devices=None):
-  """`shard(tree)` placing the leading (env) axis of each leaf over the local devices, for make_train;
-  None on one device. GSPMD then averages gradients over devices as part of the batch mean."""
-  devices = devices or jax.local_devices()
+  """`shard(tree)` placing the leading (env) axis of each leaf over all devices (of every process in
+  a multi-host run), for make_train; None on one device. GSPMD then averages gradients over devices
+  as part of the batch mean."""
+  devices = devices or jax.devices()
   if len(devices) == 1:
     return None
   if num_envs % len(devices):

@@ -1,6 +1,7 @@
 """The impure outer loop of PPO: jitted chunks of updates between evaluations, progress bar,
 metrics.csv and TensorBoard, orbax checkpoints, resume, Ctrl-C (stop after the chunk in flight,
-checkpoint, exit cleanly)."""
+checkpoint, exit cleanly). Multi-host (after `multihost.initialize`): every process runs this loop;
+process 0 alone writes metrics, TensorBoard and the progress bar."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from mjx_graphrl import checkpoint
+from mjx_graphrl import checkpoint, multihost
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
@@ -34,9 +35,9 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
 
 
 def sharding_for(config: PPOConfig):
-  """The env sharding over local devices for this config (None on one device); ConfigError where the
+  """The env sharding over all devices for this config (None on one device); ConfigError where the
   batch does not split over the devices or several seeds meet several devices."""
-  if config.num_seeds > 1 and jax.local_device_count() > 1:
+  if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
   return device_sharding(config.num_envs) if config.num_seeds == 1 else None
 
@@ -57,35 +58,37 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   chunk = jax.jit(lambda s, n: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=n),
                   static_argnums=1)
   evaluate = jax.jit(jax.vmap(fns.evaluate))
-  state = init(_seed_keys(seed, config.num_seeds))
+  state = init(multihost.to_global(_seed_keys(seed, config.num_seeds)))
+  main = multihost.is_main()
 
   ckpt_dir = run_dir / "checkpoints"
-  csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None)
+  csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None) if main else None
   if resume:
     path = checkpoint.latest(Path(resume) / "checkpoints")
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
-    state = checkpoint.restore(path, state)
-    print(f"resumed from {path} (update {int(state.update[0])})", flush=True)
+    state = multihost.to_global(checkpoint.restore(path, state))
+    if main:
+      print(f"resumed from {path} (update {int(state.update[0])})", flush=True)
   writer = None
-  if tensorboard:
+  if tensorboard and main:
     from tensorboardX import SummaryWriter
     writer = SummaryWriter(str(run_dir / "tb"))
 
   steps_per_update = config.steps_per_update
-  eval_keys = _seed_keys(seed + 10_000, config.num_seeds)
-  done_updates = int(state.update[0])
+  eval_keys = multihost.to_global(_seed_keys(seed + 10_000, config.num_seeds))
+  done_updates = int(multihost.to_host(state.update)[0])
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
-             unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}")
+             unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}", disable=not main)
   t0, last, rate = time.perf_counter(), {}, float("nan")
   with StopRequest() as stop:
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
         state, metrics = chunk(state, bound - done_updates)
-        ev = jax.device_get(evaluate(state, eval_keys))
-        metrics = jax.device_get(metrics)
+        ev = multihost.to_host(evaluate(state, eval_keys))
+        metrics = multihost.to_host(metrics)
         chunk_s = time.perf_counter() - t_chunk
         rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
         done_updates = bound
@@ -94,14 +97,18 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         checkpoint.save(ckpt_dir, done_updates, state, keep=2)
         bar.update(int(metrics["update"].shape[0]) * steps_per_update)
         bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
-        if stop.requested:
-          print(f"interrupted: saved a checkpoint at update {done_updates}", flush=True)
+        if multihost.any_process(stop.requested):
+          stop.requested = True
+          if main:
+            print(f"interrupted: saved a checkpoint at update {done_updates}", flush=True)
           break
     finally:
       bar.close()
       if writer:
         writer.close()
   interrupted = stop.requested
+  if not main:  # the other processes of a multi-host run: process 0 reports
+    return {**last, "interrupted": interrupted}
   wall = time.perf_counter() - t0
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
@@ -126,7 +133,8 @@ def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, c
                    "env_steps_per_s": rate, "chunk_s": chunk_s, "wall_s": wall})
   for s, r in enumerate(np.atleast_1d(ev["eval_return"])):
     rows[-1][f"eval_return_seed{s}"] = float(r)
-  csv.write(rows)
+  if csv:  # process 0 only
+    csv.write(rows)
   if writer:
     for row in rows:
       for k, v in row.items():
