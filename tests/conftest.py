@@ -1,9 +1,13 @@
-"""Shared test setup: CPU only, float32, and the repo root on sys.path for train.py."""
+"""Shared test setup: CPU only, fast XLA compilation, and the repo root on sys.path for train.py."""
 
 import os
 import sys
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# Unoptimized XLA code generation: the tests' tiny runs are mostly compilation (MJX steps, PPO's
+# scans), which this roughly halves on 2 CPU cores. Subprocesses inherit it through os.environ.
+FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+os.environ.setdefault("XLA_FLAGS", FAST_COMPILE)
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

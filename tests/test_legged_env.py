@@ -6,12 +6,16 @@ MJX compiles slowly on CPU, so every test reuses one compiled function per creat
 from __future__ import annotations
 
 import functools
+import os
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from mjx_graphrl.envs import ENVS, make_env
 from mjx_graphrl.envs.legged import NODE_FEATURES, REWARD_TERMS, ensure_brax_compat
@@ -75,20 +79,39 @@ def test_random_rollout_in_mjx(rollout):
 COMPARED = [pytest.param(n, marks=pytest.mark.slow) if n in ("legged10", "legged18") else n for n in CREATURES]
 
 
+MJX_TRAJECTORY = """
+import functools, sys, jax, numpy as np
+sys.path[:0] = [{root!r}, {root!r} + "/tests"]
+from test_legged_env import COMPARE_SOLVER, COMPARE_STEPS, _rollout
+from mjx_graphrl.envs import make_env
+env = make_env({name!r}, **COMPARE_SOLVER)
+first, _, actions, (qpos, qvel, _, _) = jax.jit(functools.partial(_rollout, env, COMPARE_STEPS))(jax.random.PRNGKey(1))
+np.savez({out!r}, qpos0=first.pipeline_state.qpos[0], qvel0=first.pipeline_state.qvel[0], actions=actions[:, 0],
+         qpos=qpos[:, 0], qvel=qvel[:, 0])
+"""
+
+
 @pytest.mark.parametrize("name", COMPARED)
-def test_mjx_matches_c_mujoco(name):
+def test_mjx_matches_c_mujoco(name, tmp_path):
+  # The MJX side runs in a process with XLA's default optimization: the tests' fast-compile flags
+  # (conftest) change float rounding enough to move a contact event within 20 steps.
+  out = tmp_path / "mjx.npz"
+  env_vars = {**os.environ, "XLA_FLAGS": ""}  # set, so that conftest's default does not apply
+  code = MJX_TRAJECTORY.format(root=str(ROOT), name=name, out=str(out))
+  result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env_vars,
+                          check=False)
+  assert result.returncode == 0, result.stderr[-3000:]
+  mjx_run = np.load(out)
   env = make_env(name, **COMPARE_SOLVER)
-  first, _, actions, (qpos, qvel, _, _) = jax.jit(functools.partial(_rollout, env, COMPARE_STEPS))(
-    jax.random.PRNGKey(1))
   m = env.mj_model
   d = mujoco.MjData(m)
-  d.qpos[:], d.qvel[:] = np.asarray(first.pipeline_state.qpos[0]), np.asarray(first.pipeline_state.qvel[0])
+  d.qpos[:], d.qvel[:] = mjx_run["qpos0"], mjx_run["qvel0"]
   for t in range(COMPARE_STEPS):
-    d.ctrl[:] = np.asarray(actions[t, 0])
+    d.ctrl[:] = mjx_run["actions"][t]
     for _ in range(env.config.frame_skip):
       mujoco.mj_step(m, d)
-    np.testing.assert_allclose(qpos[t, 0], d.qpos, atol=QPOS_TOL, err_msg=f"qpos at step {t}")
-    np.testing.assert_allclose(qvel[t, 0], d.qvel, atol=QVEL_TOL, err_msg=f"qvel at step {t}")
+    np.testing.assert_allclose(mjx_run["qpos"][t], d.qpos, atol=QPOS_TOL, err_msg=f"qpos at step {t}")
+    np.testing.assert_allclose(mjx_run["qvel"][t], d.qvel, atol=QVEL_TOL, err_msg=f"qvel at step {t}")
   assert np.abs(d.qpos[2] - m.qpos0[2]) > 1e-3  # it moved: the comparison is not of a still creature
 
 

@@ -5,12 +5,10 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import ROOT
+from conftest import FAST_COMPILE, ROOT
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-# Unoptimized XLA code generation: these tiny runs are all compilation (half the time on 2 CPU cores).
-FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 
 
 def test_there_are_three_notebooks():

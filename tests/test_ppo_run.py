@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import FAST_COMPILE, ROOT
 
 from mjx_graphrl.algos.ppo import PPOConfig
 from mjx_graphrl.algos.ppo_run import run_ppo
@@ -101,8 +101,8 @@ TWO_DEVICE_SCRIPT = textwrap.dedent("""
 
 
 def run_script(devices):
-  env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}", "JAX_PLATFORMS": "cpu",
-         "PYTHONPATH": str(ROOT)}
+  env = {**os.environ, "XLA_FLAGS": f"{FAST_COMPILE} --xla_force_host_platform_device_count={devices}",
+         "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
   code = TWO_DEVICE_SCRIPT.format(config=repr(SMALL), swarm=repr(SWARM))
   result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env,
                           check=False)
@@ -145,7 +145,7 @@ def train_processes(run_dir, timesteps, processes, *extra):
   args = [*MULTI_ARGS, f"algo.total_timesteps={timesteps}", f"run_dir={run_dir}", *extra]
   env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
   if processes == 1:
-    cmds = [(args, {**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})]
+    cmds = [(args, {**env, "XLA_FLAGS": f"{FAST_COMPILE} --xla_force_host_platform_device_count=2"})]
   else:
     port = free_port()
     cmds = [([*args, "distributed.enabled=true", f"distributed.coordinator_address=localhost:{port}",

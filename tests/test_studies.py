@@ -8,10 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
-
-# Unoptimized XLA code generation: these tiny runs are all compilation (half the time on 2 CPU cores).
-FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+from conftest import FAST_COMPILE, ROOT
 
 
 def study(name, out, *extra, timeout=600):
