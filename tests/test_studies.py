@@ -102,3 +102,21 @@ def test_bad_names_exit_2():
     result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,
                             timeout=120, cwd=ROOT, env=env, check=False)
     assert result.returncode == 2 and result.stderr.strip() == message, result.stderr
+
+
+def test_consensus_target_is_judged_where_the_expert_reaches_consensus():
+  from mjx_graphrl.studies.consensus import target_verdict
+
+  def cell(topology, expert_reached, ratio, reached):
+    return {"topology": topology, "N": 100, "expert_reached": expert_reached,
+            **{m: {"ratio": ratio, "reached": reached} for m in ("dagger", "bc", "ppo")}}
+
+  # A line the expert never brings to consensus has no time to compare: it is left out, and said so.
+  cells = [cell("complete", 1.0, 1.1, 1.0), cell("line", 0.0, float("nan"), 0.0)]
+  verdict = target_verdict(cells)
+  assert verdict.startswith("dagger: met, bc: met, ppo: met (judged on complete;")
+  assert "never reaches consensus on line" in verdict
+  # Too slow, or fast only on the few episodes it solves: not met.
+  assert target_verdict([cell("disk", 1.0, 1.6, 1.0)]).startswith("dagger: not met")
+  assert target_verdict([cell("disk", 1.0, 1.0, 0.5)]).startswith("dagger: not met")
+  assert target_verdict([cell("line", 0.0, float("nan"), 0.0)]).startswith("not evaluated")

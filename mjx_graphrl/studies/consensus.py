@@ -135,6 +135,19 @@ def _meets_target(cell: dict, method: str) -> bool:
   return bool(np.isfinite(ratio) and ratio <= TARGET_RATIO and reached >= cell["expert_reached"])
 
 
+def target_verdict(cells: list[dict]) -> str:
+  """The issue's target over the unseen N = 100 cells where the expert reaches consensus at all (on
+  the others, e.g. a 100-robot line within the horizon, there is no consensus time to compare)."""
+  n100 = [c for c in cells if c["N"] == 100 and c["topology"] != "weak"]
+  judged = [c for c in n100 if c["expert_reached"] > 0]
+  if not judged:
+    return "not evaluated at this scale (no N = 100 cell where the expert reaches consensus)"
+  skipped = sorted(c["topology"] for c in n100 if c["expert_reached"] == 0)
+  verdict = ", ".join(f"{m}: " + ("met" if all(_meets_target(c, m) for c in judged) else "not met") for m in METHODS)
+  where = f"judged on {', '.join(c['topology'] for c in judged)}"
+  return f"{verdict} ({where}" + (f"; the expert never reaches consensus on {', '.join(skipped)})" if skipped else ")")
+
+
 def ratio_per_seed(expert_ct: np.ndarray, policy_ct: np.ndarray) -> np.ndarray:
   """Mean over episodes of policy / expert consensus time [S], over episodes where both reached it
   (NaN for a seed with none)."""
@@ -192,9 +205,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     results["cells"].append(cell)
     rows.append(row)
 
-  target = [c for c in results["cells"] if c["N"] == 100 and c["topology"] != "weak"]
-  verdict = ("not evaluated at this scale (no N = 100 cells)" if not target else
-             ", ".join(f"{m}: " + ("met" if all(_meets_target(c, m) for c in target) else "not met") for m in METHODS))
+  verdict = target_verdict(results["cells"])
   results["target_verdict"] = verdict
   _figures(out, grid, k, losses, results)
   md = [f"# Swarm consensus (seed 000), scale `{scale}`", "",
