@@ -1,0 +1,39 @@
+env:
+  name: consensus
+  num_robots: 6
+  topology:
+  - complete
+  - cycle
+  - line
+  - random
+  episode_length: 500
+policy:
+  name: consensus
+algo:
+  name: ppo
+  total_timesteps: 10000000
+  num_envs: 1024
+  unroll_length: 10
+  num_unrolls: 8
+  num_minibatches: 32
+  update_epochs: 4
+  learning_rate: 0.0003
+  anneal_lr: false
+  gamma: 0.97
+  gae_lambda: 0.95
+  clip_eps: 0.3
+  clip_value: false
+  vf_coef: 0.5
+  ent_coef: 0.01
+  max_grad_norm: 1.0
+  normalize_observations: true
+  reward_scaling: 1.0
+  normalize_advantages: true
+  target_kl: 0.0
+  distribution: normal
+  num_seeds: 5
+  num_evals: 20
+  eval_envs: 128
+seed: 0
+resume: null
+run_dir: null
