@@ -335,12 +335,18 @@ def swarm_frames(positions: np.ndarray, adjacency: np.ndarray, times: np.ndarray
 
 # -- writing -------------------------------------------------------------------------------------------
 
+def video_suffix(path: str | Path) -> str:
+  """The video format of `path` (.gif or .mp4, lower case); ConfigError for any other."""
+  suffix = Path(path).suffix
+  check(suffix.lower() in VIDEO_SUFFIXES,
+        f"render: unknown video format '{suffix}'; valid choices: {', '.join(VIDEO_SUFFIXES)}")
+  return suffix.lower()
+
+
 def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
   """Write frames [T, H, W, 3] uint8 as .gif (Pillow) or .mp4 (H.264 through imageio-ffmpeg)."""
   path = Path(path)
-  suffix = path.suffix.lower()
-  if suffix not in VIDEO_SUFFIXES:
-    raise ConfigError(f"render: unknown video format '{suffix}'; valid choices: {', '.join(VIDEO_SUFFIXES)}")
+  suffix = video_suffix(path)
   path.parent.mkdir(parents=True, exist_ok=True)
   frames = np.asarray(frames, np.uint8)
   if suffix == ".gif":
@@ -368,8 +374,7 @@ def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
 def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderConfig()) -> dict:
   """Roll out `loaded` and write the video `out`. Returns {"path", "frames", "return", "every"}."""
   out = Path(out)
-  if out.suffix.lower() not in VIDEO_SUFFIXES:
-    raise ConfigError(f"render: unknown video format '{out.suffix}'; valid choices: {', '.join(VIDEO_SUFFIXES)}")
+  video_suffix(out)  # before the rollout compiles
   env = loaded.env
   every = config.every or max(1, round(1.0 / (config.fps * env.dt)))
   traj = rollout(loaded, config.steps, jax.random.PRNGKey(config.seed))
@@ -427,8 +432,7 @@ def main(argv: list[str] | None = None) -> int:
   try:
     config = build_config(RenderConfig, {k: getattr(args, k) for k in
                                          ("steps", "fps", "every", "width", "height", "seed")}, "render")
-    check(Path(args.out).suffix.lower() in VIDEO_SUFFIXES,
-          f"render: unknown video format '{Path(args.out).suffix}'; valid choices: {', '.join(VIDEO_SUFFIXES)}")
+    video_suffix(args.out)
     env_set = _assignments(args.env_set, "--env-set")
     if args.untrained:
       if not args.env:
