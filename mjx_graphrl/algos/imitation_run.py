@@ -3,7 +3,6 @@ checkpoint, Ctrl-C, and the final expert-vs-policy evaluation table and figures.
 
 from __future__ import annotations
 
-import csv
 import time
 from pathlib import Path
 
@@ -75,10 +74,7 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
                                       config.eval_steps, jax.random.PRNGKey(seed + 1))
   table = format_consensus_table(rows)
   (run_dir / "eval.md").write_text(table + "\n")
-  with (run_dir / "eval.csv").open("w", newline="") as f:
-    writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
+  CsvLogger(run_dir / "eval.csv").write(rows)
   plots.plot_consensus_curves(curves, run_dir / "consensus.png",
                               f"{policy_name} ({config.mode}) trained on N={env.num_robots}")
   print(table)
