@@ -68,8 +68,6 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
     state = multihost.to_global(checkpoint.restore(path, state))
-    if main:
-      print(f"resumed from {path} (update {int(state.update[0])})", flush=True)
   writer = None
   if tensorboard and main:
     from tensorboardX import SummaryWriter
@@ -78,6 +76,8 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   steps_per_update = config.steps_per_update
   eval_keys = multihost.to_global(_seed_keys(seed + 10_000, config.num_seeds))
   done_updates = int(multihost.to_host(state.update)[0])
+  if resume and main:
+    print(f"resumed from {path} (update {done_updates})", flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}", disable=not main)
