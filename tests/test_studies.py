@@ -11,12 +11,18 @@ import pytest
 from conftest import FAST_COMPILE, ROOT
 
 
-def study(name, out, *extra, timeout=600):
+def study(name, tmp_path, files, timeout=600):
+  """Run a study at small scale through its CLI; check it wrote `files` (non-empty) and return its
+  output folder and results.json."""
   env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
-  result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", name, "--scale", "small", "--out", str(out),
-                           *extra], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env, check=False)
+  result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", name, "--scale", "small", "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env,
+                          check=False)
   assert result.returncode == 0, result.stderr[-3000:]
-  return result
+  out = tmp_path / name
+  for file in (*files, "results.json"):
+    assert (out / file).stat().st_size > 0, file
+  return out, json.loads((out / "results.json").read_text())
 
 
 def assert_ci_contains_mean(mean, low, high):
@@ -29,11 +35,7 @@ def final_evals(run_dir):
 
 
 def test_locomotion(tmp_path):
-  study("locomotion", tmp_path)
-  out = tmp_path / "locomotion"
-  for name in ("locomotion.md", "locomotion.png", "fig5_3.png", "results.json"):
-    assert (out / name).stat().st_size > 0, name
-  res = json.loads((out / "results.json").read_text())
+  out, res = study("locomotion", tmp_path, ("locomotion.md", "locomotion.png", "fig5_3.png"))
   table = (out / "locomotion.md").read_text()
   assert set(res["runs"]) == {"legged6/mlp", "legged6/recgcn"}
   for key, r in res["runs"].items():
@@ -51,11 +53,7 @@ def test_locomotion(tmp_path):
 
 
 def test_transfer(tmp_path):
-  study("transfer", tmp_path)
-  out = tmp_path / "transfer"
-  for name in ("transfer.md", "transfer.png", "curves.png", "results.json"):
-    assert (out / name).stat().st_size > 0, name
-  res = json.loads((out / "results.json").read_text())
+  out, res = study("transfer", tmp_path, ("transfer.md", "transfer.png", "curves.png"))
   (t,) = res["transfers"]
   assert (t["policy"], t["source"], t["target"]) == ("gcn", "legged6", "legged10")
   zero, scratch = np.array(t["zero_shot"]), np.array(t["scratch"])
@@ -70,11 +68,8 @@ def test_transfer(tmp_path):
 
 
 def test_consensus(tmp_path):
-  study("consensus", tmp_path)
-  out = tmp_path / "consensus"
-  for name in ("consensus.md", "consensus_curves.png", "generalization.png", "imitation_loss.png", "results.json"):
-    assert (out / name).stat().st_size > 0, name
-  res = json.loads((out / "results.json").read_text())
+  out, res = study("consensus", tmp_path,
+                   ("consensus.md", "consensus_curves.png", "generalization.png", "imitation_loss.png"))
   table = (out / "consensus.md").read_text()
   cells = {(c["topology"], c["N"]): c for c in res["cells"]}
   assert set(cells) == {("complete", 6), ("cycle", 6), ("line", 6), ("weak", 6), ("complete", 20), ("random", 20),
