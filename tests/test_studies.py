@@ -48,7 +48,7 @@ def test_locomotion(tmp_path):
     assert "name: " + policy in (out / "runs" / f"{env}-{policy}" / "config.yaml").read_text()  # renderable
   verdicts = {c["experiment"]: c["verdict"] for c in res["claims"]}
   assert set(verdicts) == {"fig5_1", "fig5_3", "fig5_4", "fig5_5"}
-  assert verdicts["fig5_1"] == "not run at this scale"
+  assert verdicts["fig5_1"] == "experiment not run"
   assert verdicts["fig5_3"] in ("holds", "does not hold", "not significant (intervals overlap)")
 
 
@@ -93,10 +93,23 @@ def test_consensus(tmp_path):
 def test_bad_names_exit_2():
   env = {**os.environ, "PYTHONPATH": str(ROOT)}
   for args, message in ((["swim"], "error: unknown study 'swim'; valid choices: locomotion, transfer, consensus"),
-                        (["consensus", "--scale", "huge"], "error: unknown scale 'huge'; valid choices: small, full")):
+                        (["consensus", "--scale", "huge"], "error: unknown scale 'huge'; valid choices: small, full"),
+                        (["locomotion", "--experiments", "fig5_1,fig9"], "error: unknown locomotion experiment "
+                         "'fig9'; valid choices: fig5_1, fig5_3, fig5_4, fig5_5, fig5_6"),
+                        (["consensus", "--experiments", "fig5_1"],
+                         "error: --experiments applies to the locomotion study only, not 'consensus'")):
     result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,
                             timeout=120, cwd=ROOT, env=env, check=False)
     assert result.returncode == 2 and result.stderr.strip() == message, result.stderr
+
+
+def test_locomotion_runs_the_chosen_experiments_in_order():
+  from mjx_graphrl.studies.locomotion import EXPERIMENTS, settings
+
+  assert settings("full").experiments == tuple(EXPERIMENTS)
+  picked = settings("full", seeds=3, experiments=("fig5_5", "fig5_1", "fig5_5"))
+  assert picked.experiments == ("fig5_5", "fig5_1") and picked.algo.num_seeds == 3
+  assert picked.algo.total_timesteps == settings("full").algo.total_timesteps
 
 
 def test_consensus_target_is_judged_where_the_expert_reaches_consensus():

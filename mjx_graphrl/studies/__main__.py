@@ -1,4 +1,5 @@
-"""`python -m mjx_graphrl.studies <name> [--scale small|full] [--out DIR] [--seeds S] [--timesteps T]`."""
+"""`python -m mjx_graphrl.studies <name> [--scale small|full] [--out DIR] [--seeds S] [--timesteps T]
+[--experiments fig5_1,fig5_5]` (the last for locomotion only)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--seeds", type=int, default=None, help="override the scale's number of seeds")
   parser.add_argument("--timesteps", type=int, default=None, help="override the scale's PPO env steps per run")
   parser.add_argument("--seed", type=int, default=0, help="first seed")
+  parser.add_argument("--experiments", default=None,
+                      help="locomotion only: comma-separated figures to run (fig5_1,fig5_3,fig5_4,fig5_5,fig5_6)")
   args = parser.parse_args(argv)
   try:
     if args.name not in STUDIES:
@@ -30,8 +33,15 @@ def main(argv: list[str] | None = None) -> int:
       value = getattr(args, name)
       if value is not None and value < 1:
         raise ConfigError(f"--{name} must be >= 1, got {value}")
+    extra = {}
+    if args.experiments is not None:
+      if args.name != "locomotion":
+        raise ConfigError(f"--experiments applies to the locomotion study only, not '{args.name}'")
+      extra["experiments"] = tuple(e.strip() for e in args.experiments.split(",") if e.strip())
     module = importlib.import_module(STUDIES[args.name])
-    module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed)
+    if "experiments" in extra:  # a bad name fails here, before anything is imported from JAX or compiled
+      module.settings(args.scale, experiments=extra["experiments"])
+    module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed, **extra)
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mjx_graphrl.algos.ppo import PPOConfig
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.studies import common
 
 # (key, title, creature, policies)
@@ -49,7 +50,9 @@ class LocomotionSettings:
   """Per policy name, fields replaced in its config."""
 
 
-def settings(scale: str, seeds: int | None = None, timesteps: int | None = None) -> LocomotionSettings:
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
+             experiments: tuple[str, ...] | None = None) -> LocomotionSettings:
+  """The scale's settings; `experiments` (keys of EXPERIMENTS) replaces the scale's own list."""
   if scale == "small":  # 2 updates of 4 envs per run: the pipeline, not learning (~1 min per run on a CPU)
     algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
                      update_epochs=2, num_seeds=2, num_evals=2, eval_envs=2)
@@ -59,6 +62,12 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None)
   else:  # the issue's budget with the massively parallel preset (configs/algo/ppo.yaml), seed 001's K = 6
     algo = PPOConfig(total_timesteps=10_000_000, reward_scaling=10.0, num_seeds=5, num_evals=20)
     s = LocomotionSettings(tuple(EXPERIMENTS), algo)
+  if experiments is not None:
+    unknown = [e for e in experiments if e not in EXPERIMENTS]
+    if unknown or not experiments:
+      raise ConfigError(f"unknown locomotion experiment '{unknown[0] if unknown else ''}'; "
+                        f"valid choices: {', '.join(EXPERIMENTS)}")
+    s = dataclasses.replace(s, experiments=tuple(dict.fromkeys(experiments)))
   changes = {k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps)) if v is not None}
   return dataclasses.replace(s, algo=dataclasses.replace(s.algo, **changes)) if changes else s
 
@@ -66,16 +75,18 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None)
 def _verdict(winner: np.ndarray, loser: np.ndarray) -> str:
   (wm, wl, _), (lm, _, lh) = common.mean_ci(winner), common.mean_ci(loser)
   if not (np.isfinite(wm) and np.isfinite(lm)):
-    return "not run"
+    return "no finite returns"
   if wm <= lm:
     return "does not hold"
   return "holds" if np.isfinite(wl) and np.isfinite(lh) and wl > lh else "not significant (intervals overlap)"
 
 
-def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
+        experiments: tuple[str, ...] | None = None) -> dict:
   """Train every run, then write locomotion.md, results.json and a figure per experiment under
-  <out_dir>/locomotion/. Returns the results dict."""
-  s = settings(scale, seeds, timesteps)
+  <out_dir>/locomotion/. `experiments` picks some of EXPERIMENTS (default: the scale's). Returns the
+  results dict."""
+  s = settings(scale, seeds, timesteps, experiments)
   out = Path(out_dir) / "locomotion"
   out.mkdir(parents=True, exist_ok=True)
   env_over = dict(s.env_overrides)
@@ -112,7 +123,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   claim_rows = []
   for key, winner, loser, text in CLAIMS:
     if key not in s.experiments:
-      verdict = "not run at this scale"
+      verdict = "experiment not run"
     else:
       env = EXPERIMENTS[key][1]
       verdict = _verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1])
