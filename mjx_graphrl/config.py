@@ -26,6 +26,20 @@ def build_config(cls: type[T], overrides: dict[str, Any], what: str) -> T:
   return cls(**{k: _freeze(v) for k, v in overrides.items()})
 
 
+def parse_assignments(items: list[str], what: str) -> dict:
+  """Command-line `KEY=VALUE` items as a dict, each value read as YAML (3 -> int, 1e-3 -> float, [8, 8]
+  -> list); `what` names the flag in the error."""
+  import yaml
+
+  out = {}
+  for item in items:
+    key, sep, value = item.partition("=")
+    if not sep or not key:
+      raise ConfigError(f"{what} expects KEY=VALUE, got '{item}'")
+    out[key] = yaml.safe_load(value)
+  return out
+
+
 def check(condition: bool, message: str) -> None:
   """Raise ConfigError(message) unless condition holds."""
   if not condition:

@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_graphrl.config import build_config, check
+from mjx_graphrl.config import build_config, check, parse_assignments
 from mjx_graphrl.errors import ConfigError
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
@@ -397,18 +397,6 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
 
 # -- CLI -----------------------------------------------------------------------------------------------
 
-def _assignments(items: list[str], what: str) -> dict:
-  import yaml
-
-  out = {}
-  for item in items:
-    key, sep, value = item.partition("=")
-    if not sep or not key:
-      raise ConfigError(f"render: {what} expects KEY=VALUE, got '{item}'")
-    out[key] = yaml.safe_load(value)
-  return out
-
-
 def main(argv: list[str] | None = None) -> int:
   parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -433,11 +421,12 @@ def main(argv: list[str] | None = None) -> int:
     config = build_config(RenderConfig, {k: getattr(args, k) for k in
                                          ("steps", "fps", "every", "width", "height", "seed")}, "render")
     video_suffix(args.out)
-    env_set = _assignments(args.env_set, "--env-set")
+    env_set = parse_assignments(args.env_set, "render: --env-set")
     if args.untrained:
       if not args.env:
         raise ConfigError("render: --untrained needs --env NAME")
-      loaded = untrained(args.env, args.policy, env_set, _assignments(args.policy_set, "--policy-set"), args.seed)
+      policy_set = parse_assignments(args.policy_set, "render: --policy-set")
+      loaded = untrained(args.env, args.policy, env_set, policy_set, args.seed)
     else:
       if not args.run_dir:
         raise ConfigError("render: give a run directory, or --untrained --env NAME")

@@ -97,10 +97,16 @@ def test_bad_names_exit_2():
                         (["locomotion", "--experiments", "fig5_1,fig9"], "error: unknown locomotion experiment "
                          "'fig9'; valid choices: fig5_1, fig5_3, fig5_4, fig5_5, fig5_6"),
                         (["consensus", "--experiments", "fig5_1"],
-                         "error: --experiments applies to the locomotion study only, not 'consensus'")):
+                         "error: --experiments applies to the locomotion study only, not 'consensus'"),
+                        (["transfer", "--ppo-set", "num_envs"], "error: --ppo-set expects KEY=VALUE, got 'num_envs'"),
+                        (["transfer", "--ppo-set", "num_env=8"],
+                         "error: unknown ppo option(s) num_env; valid options: "),
+                        (["locomotion", "--scale", "full", "--ppo-set", "num_envs=3"],
+                         "error: ppo: num_envs * num_unrolls = 48 sequences do not split into num_minibatches = 32")):
     result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,
                             timeout=120, cwd=ROOT, env=env, check=False)
-    assert result.returncode == 2 and result.stderr.strip() == message, result.stderr
+    assert result.returncode == 2 and result.stderr.strip().startswith(message), result.stderr
+    assert "\n" not in result.stderr.strip()  # one line, no traceback
 
 
 def test_locomotion_runs_the_chosen_experiments_in_order():
@@ -110,6 +116,18 @@ def test_locomotion_runs_the_chosen_experiments_in_order():
   picked = settings("full", seeds=3, experiments=("fig5_5", "fig5_1", "fig5_5"))
   assert picked.experiments == ("fig5_5", "fig5_1") and picked.algo.num_seeds == 3
   assert picked.algo.total_timesteps == settings("full").algo.total_timesteps
+
+
+def test_ppo_set_overrides_the_scale_and_seeds_win():
+  from mjx_graphrl.studies import consensus, locomotion, transfer
+
+  for module in (locomotion, transfer, consensus):
+    full = module.settings("full")
+    algo = full.algo if hasattr(full, "algo") else full.ppo
+    s = module.settings("full", seeds=3, ppo_set={"num_envs": 128, "eval_envs": 16, "num_seeds": 7})
+    got = s.algo if hasattr(s, "algo") else s.ppo
+    assert (got.num_envs, got.eval_envs, got.num_seeds) == (128, 16, 3), module.__name__
+    assert got.num_unrolls == algo.num_unrolls and got.total_timesteps == algo.total_timesteps
 
 
 def test_consensus_target_is_judged_where_the_expert_reaches_consensus():

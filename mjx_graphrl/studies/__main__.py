@@ -1,5 +1,5 @@
 """`python -m mjx_graphrl.studies <name> [--scale small|full] [--out DIR] [--seeds S] [--timesteps T]
-[--experiments fig5_1,fig5_5]` (the last for locomotion only)."""
+[--ppo-set KEY=VALUE ...] [--experiments fig5_1,fig5_5]` (the last for locomotion only)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import argparse
 import importlib
 import sys
 
+from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.studies import SCALES, STUDIES
 
@@ -21,6 +22,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--seeds", type=int, default=None, help="override the scale's number of seeds")
   parser.add_argument("--timesteps", type=int, default=None, help="override the scale's PPO env steps per run")
   parser.add_argument("--seed", type=int, default=0, help="first seed")
+  parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
+                      help="override the scale's PPO settings, e.g. num_envs=128 eval_envs=16 num_evals=10")
   parser.add_argument("--experiments", default=None,
                       help="locomotion only: comma-separated figures to run (fig5_1,fig5_3,fig5_4,fig5_5,fig5_6)")
   args = parser.parse_args(argv)
@@ -33,14 +36,13 @@ def main(argv: list[str] | None = None) -> int:
       value = getattr(args, name)
       if value is not None and value < 1:
         raise ConfigError(f"--{name} must be >= 1, got {value}")
-    extra = {}
+    extra = {"ppo_set": parse_assignments(args.ppo_set, "--ppo-set")} if args.ppo_set else {}
     if args.experiments is not None:
       if args.name != "locomotion":
         raise ConfigError(f"--experiments applies to the locomotion study only, not '{args.name}'")
       extra["experiments"] = tuple(e.strip() for e in args.experiments.split(",") if e.strip())
     module = importlib.import_module(STUDIES[args.name])
-    if "experiments" in extra:  # a bad name fails here, before anything is imported from JAX or compiled
-      module.settings(args.scale, experiments=extra["experiments"])
+    module.settings(args.scale, args.seeds, args.timesteps, **extra)  # bad settings fail here, before compiling
     module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed, **extra)
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)

@@ -108,6 +108,16 @@ class PPORun:
     return f"{self.env} {self.policy}"
 
 
+def override_ppo(algo, seeds: int | None = None, timesteps: int | None = None, ppo_set: dict | None = None):
+  """`algo` (a PPOConfig) with a study's overrides: --ppo-set KEY=VALUE, then --seeds and --timesteps.
+  Unknown keys and invalid values are one-line ConfigErrors (PPOConfig checks itself)."""
+  from mjx_graphrl.config import build_config
+
+  changes = {**(ppo_set or {}), **{k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps))
+                                   if v is not None}}
+  return build_config(type(algo), {**dataclasses.asdict(algo), **changes}, "ppo") if changes else algo
+
+
 def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo, seed: int) -> dict:
   """The resolved config as train.py writes it, so that `python -m mjx_graphrl.render` reads the run."""
   return _plain({"env": {"name": env, **env_overrides}, "policy": {"name": policy, **policy_overrides},

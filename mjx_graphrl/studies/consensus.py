@@ -53,7 +53,9 @@ class ConsensusSettings:
   """Imitation iterations per jitted call (between progress updates)."""
 
 
-def settings(scale: str, seeds: int | None = None, timesteps: int | None = None) -> ConsensusSettings:
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
+             ppo_set: dict | None = None) -> ConsensusSettings:
+  """The scale's settings; --seeds applies to imitation and PPO, --timesteps and --ppo-set to PPO."""
   if scale == "small":
     imitation = ImitationConfig(num_envs=16, rollout_length=25, num_iterations=10, sgd_steps=25, batch_size=64,
                                 buffer_size=4000, learning_rate=3e-3)
@@ -67,8 +69,7 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None)
     grid = tuple((t, n) for n in (20, 50, 100) for t in ("complete", "cycle", "line", "random", "disk"))
     s = ConsensusSettings(5, imitation, ppo, grid, 64, 2000)
   seeds = seeds or s.seeds
-  ppo = dataclasses.replace(s.ppo, num_seeds=seeds, **({"total_timesteps": timesteps} if timesteps else {}))
-  return dataclasses.replace(s, seeds=seeds, ppo=ppo)
+  return dataclasses.replace(s, seeds=seeds, ppo=common.override_ppo(s.ppo, seeds, timesteps, ppo_set))
 
 
 def train_imitation(config: ImitationConfig, seeds: int, seed: int, chunk: int):
@@ -158,10 +159,11 @@ def ratio_per_seed(expert_ct: np.ndarray, policy_ct: np.ndarray) -> np.ndarray:
     return np.where(both.any(axis=1), np.nanmean(np.where(both, r, np.nan), axis=1), np.nan)
 
 
-def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
+        ppo_set: dict | None = None) -> dict:
   """Train DAgger, BC and PPO (all seeds), evaluate on the grid and write consensus.md, results.json,
   consensus_curves.png, generalization.png and imitation_loss.png under <out_dir>/consensus/."""
-  s = settings(scale, seeds, timesteps)
+  s = settings(scale, seeds, timesteps, ppo_set)
   out = Path(out_dir) / "consensus"
   out.mkdir(parents=True, exist_ok=True)
   print(f"consensus ({scale}): DAgger, BC ({s.imitation.num_iterations} iterations) and PPO "

@@ -50,9 +50,10 @@ class LocomotionSettings:
   """Per policy name, fields replaced in its config."""
 
 
-def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None, ppo_set: dict | None = None,
              experiments: tuple[str, ...] | None = None) -> LocomotionSettings:
-  """The scale's settings; `experiments` (keys of EXPERIMENTS) replaces the scale's own list."""
+  """The scale's settings with the overrides (common.override_ppo); `experiments` (keys of EXPERIMENTS)
+  replaces the scale's own list."""
   if scale == "small":  # 2 updates of 4 envs per run: the pipeline, not learning (~1 min per run on a CPU)
     algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
                      update_epochs=2, num_seeds=2, num_evals=2, eval_envs=2)
@@ -68,8 +69,7 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
       raise ConfigError(f"unknown locomotion experiment '{unknown[0] if unknown else ''}'; "
                         f"valid choices: {', '.join(EXPERIMENTS)}")
     s = dataclasses.replace(s, experiments=tuple(dict.fromkeys(experiments)))
-  changes = {k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps)) if v is not None}
-  return dataclasses.replace(s, algo=dataclasses.replace(s.algo, **changes)) if changes else s
+  return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
 
 def _verdict(winner: np.ndarray, loser: np.ndarray) -> str:
@@ -82,11 +82,11 @@ def _verdict(winner: np.ndarray, loser: np.ndarray) -> str:
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
-        experiments: tuple[str, ...] | None = None) -> dict:
+        ppo_set: dict | None = None, experiments: tuple[str, ...] | None = None) -> dict:
   """Train every run, then write locomotion.md, results.json and a figure per experiment under
   <out_dir>/locomotion/. `experiments` picks some of EXPERIMENTS (default: the scale's). Returns the
   results dict."""
-  s = settings(scale, seeds, timesteps, experiments)
+  s = settings(scale, seeds, timesteps, ppo_set, experiments)
   out = Path(out_dir) / "locomotion"
   out.mkdir(parents=True, exist_ok=True)
   env_over = dict(s.env_overrides)

@@ -42,7 +42,9 @@ class TransferSettings:
   policy_overrides: tuple[tuple[str, tuple[tuple[str, object], ...]], ...] = ()
 
 
-def settings(scale: str, seeds: int | None = None, timesteps: int | None = None) -> TransferSettings:
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
+             ppo_set: dict | None = None) -> TransferSettings:
+  """The scale's settings with the overrides (common.override_ppo)."""
   if scale == "small":
     algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
                      update_epochs=2, num_seeds=2, num_evals=1, eval_envs=2)
@@ -52,8 +54,7 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None)
     algo = PPOConfig(total_timesteps=10_000_000, reward_scaling=10.0, num_seeds=5, num_evals=20)
     s = TransferSettings(("gcn", "recgcn"), (("legged6", "legged10"), ("legged6", "legged18"),
                                              ("legged10", "legged18")), algo)
-  changes = {k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps)) if v is not None}
-  return dataclasses.replace(s, algo=dataclasses.replace(s.algo, **changes)) if changes else s
+  return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
 
 def _seed_keys(seed: int, n: int) -> jax.Array:
@@ -85,10 +86,11 @@ def zero_shot_returns(params, obs_stats, target: str, env_overrides: dict, polic
   return np.asarray(jax.device_get(out["eval_return"]))
 
 
-def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
+        ppo_set: dict | None = None) -> dict:
   """Train every (creature, policy), evaluate each source's params on its targets, and write
   transfer.md, results.json, transfer.png and curves.png under <out_dir>/transfer/."""
-  s = settings(scale, seeds, timesteps)
+  s = settings(scale, seeds, timesteps, ppo_set)
   out = Path(out_dir) / "transfer"
   out.mkdir(parents=True, exist_ok=True)
   env_over = dict(s.env_overrides)
