@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
-from mjx_graphrl.benchmarks.common import format_table, machine_info, write_jsonl
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
 
@@ -54,29 +54,15 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
           "reward": float(ev["eval_return"].mean())}
 
 
-def raw_steps_per_s(env, num_envs: int, steps: int = 50, calls: int = 60) -> float:
-  """Random-action stepping rate of the same env (with auto-reset, as training steps it)."""
+def raw_steps_per_s(env, num_envs: int, steps: int = 50) -> float:
+  """Steady random-action stepping rate of the same env, with auto-reset as training steps it (the
+  envs benchmark's stepper and warm-up)."""
+  from mjx_graphrl.benchmarks.envs import make_stepper
   from mjx_graphrl.envs.wrappers import AutoReset
-  env = AutoReset(env)
-  step = jax.vmap(env.step)
 
-  @jax.jit
-  def call(carry):
-    s, key = carry
-    def body(c, k):
-      return step(c, jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)), None
-    key, k = jax.random.split(key)
-    return jax.lax.scan(body, s, jax.random.split(k, steps))[0], key
-
-  carry = (jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs)), jax.random.PRNGKey(1))
-  for _ in range(calls):  # warm-up
-    carry = call(carry)
-  jax.block_until_ready(carry)
-  t = time.perf_counter()
-  for _ in range(20):
-    carry = call(carry)
-  jax.block_until_ready(carry)
-  return 20 * steps * num_envs / (time.perf_counter() - t)
+  init, call = make_stepper(AutoReset(env), num_envs, steps)
+  timing = time_steady(call, init(jax.random.PRNGKey(0)), max_warmup_calls=200, timed_calls=20)
+  return num_envs * steps / timing["per_call_s"]
 
 
 def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_evals: int,
