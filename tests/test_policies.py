@@ -257,3 +257,32 @@ def test_separate_critic_keeps_value_gradients_out_of_the_actor(name):
   assert all(sum(jax.tree_util.tree_leaves(value_norms[k])) == 0.0 for k in actor)
   assert all(sum(jax.tree_util.tree_leaves(mean_norms[k])) == 0.0 for k in critic)
   assert all(sum(jax.tree_util.tree_leaves(value_norms[k])) > 0.0 for k in critic)
+
+
+@pytest.mark.parametrize("index", [[3, 4, 5, 6], [2, 2, 2], [0, 1, 0, 1, 0, 1], [4, 0, 2], [1], []])
+def test_static_take_equals_indexing_in_value_and_gradient(index):
+  from mjx_graphrl.policies.base import static_take
+
+  x = jnp.arange(1.0, 8.0) ** 2
+  weights = jnp.arange(1.0, len(index) + 1)
+  np.testing.assert_array_equal(static_take(x, np.array(index, int)), x[jnp.asarray(index, int)])
+  grad = jax.grad(lambda v: jnp.sum(weights * static_take(v, np.array(index, int))))(x)
+  np.testing.assert_array_equal(grad, jax.grad(lambda v: jnp.sum(weights * v[jnp.asarray(index, int)]))(x))
+
+
+@pytest.mark.parametrize("name", ["gcn", "recgcn"])
+def test_creature_policy_gradients_need_no_scatter(name):
+  """The actuator map and per-slot log-std are slices on the creatures: no scatter-add in the gradient
+  (scatters are slow on GPUs in jaxlib 0.10-0.11)."""
+  from mjx_graphrl.envs import make_env
+
+  env = make_env("legged6")
+  policy = make_policy(name, env)
+  obs = {"nodes": jnp.ones((env.num_nodes, 17))}
+  params = policy.init(jax.random.PRNGKey(0), obs)
+
+  def loss(p):
+    _, out = policy.apply(p, obs, policy.initial_hidden())
+    return jnp.sum(out.mean) + jnp.sum(out.log_std) + out.value
+
+  assert "scatter" not in str(jax.make_jaxpr(jax.grad(loss))(params))

@@ -38,9 +38,26 @@ class Policy(NamedTuple):
   recurrent: bool = False
 
 
+def static_take(x: jax.Array, index: np.ndarray) -> jax.Array:
+  """x [M] at a static integer index [A] -> [A]: a slice where the index is a run of consecutive
+  positions, a broadcast where it is constant, a tile where it repeats such a run, else a gather. A gather's gradient is a scatter-add, and
+  scatters are slow on GPUs in jaxlib 0.10-0.11; a slice's is a pad and a broadcast's a sum."""
+  index = np.asarray(index, np.int64).reshape(-1)
+  if index.size and np.all(np.diff(index) == 1):
+    return jax.lax.slice_in_dim(x, int(index[0]), int(index[-1]) + 1)
+  if index.size and np.all(index == index[0]):
+    return jnp.broadcast_to(x[int(index[0])], index.shape)
+  for period in range(2, index.size // 2 + 1):  # a repeated run, e.g. slots (0, 1, 0, 1, ...): a tile
+    rows = index.reshape(-1, period) if index.size % period == 0 else None
+    if rows is not None and np.all(rows == rows[0]) and np.all(np.diff(rows[0]) == 1):
+      return jnp.tile(static_take(x, rows[0]), len(rows))
+  return x[jnp.asarray(index)]
+
+
 def gather_actions(node_out: jax.Array, actuator_nodes: np.ndarray, actuator_slots: np.ndarray) -> jax.Array:
   """Per-node outputs [N, S] -> actions [A]: actuator a reads node_out[actuator_nodes[a], actuator_slots[a]]."""
-  return node_out[jnp.asarray(actuator_nodes), jnp.asarray(actuator_slots)]
+  flat = np.asarray(actuator_nodes) * node_out.shape[-1] + np.asarray(actuator_slots)
+  return static_take(node_out.reshape(-1), flat)
 
 
 def reset_hidden(policy: Policy, hidden: Any, done: jax.Array) -> Any:

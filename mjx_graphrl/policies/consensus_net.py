@@ -20,7 +20,7 @@ import numpy as np
 
 from mjx_graphrl.config import build_config, check
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions
+from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, static_take
 from mjx_graphrl.policies.layers import MLP, LogStd, ValueHead, activation
 
 NORMALIZATIONS = ("sum", "n_minus_1")
@@ -73,7 +73,7 @@ class ConsensusNet(nn.Module):
     slots = np.asarray(self.actuator_slots)
     mean = gather_actions(node_out, np.asarray(self.actuator_nodes), slots)
     value = ValueHead(self.hidden_sizes[0], self.activation)(jnp.concatenate([m, phi], axis=-1))
-    return PolicyOutput(mean, LogStd(2, self.log_std_init)()[slots], value)
+    return PolicyOutput(mean, static_take(LogStd(2, self.log_std_init)(), slots), value)
 
 
 def make_consensus_policy(env, **overrides) -> Policy:

@@ -15,7 +15,7 @@ import jax
 import numpy as np
 
 from mjx_graphrl.config import build_config, check
-from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator
+from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator, static_take
 from mjx_graphrl.policies.layers import PRECISION, LogStd, ValueHead, activation
 
 BACKENDS = ("dense", "segment")
@@ -98,7 +98,7 @@ class GraphActorCritic(nn.Module):
       _, h = self.critic_trunk(nodes, aggregate)
     value = ValueHead(self.hidden_size, self.activation)(h)
     # One log-std per node output slot (not per actuator) keeps the params independent of graph size.
-    log_std = LogStd(node_out.shape[-1], self.log_std_init)()[np.asarray(self.actuator_slots)]
+    log_std = static_take(LogStd(node_out.shape[-1], self.log_std_init)(), np.asarray(self.actuator_slots))
     return PolicyOutput(mean, log_std, value)
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from mjx_graphrl.config import build_config, check
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.graphs import chebyshev as cheb
-from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator, num_nodes
+from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator, num_nodes, static_take
 from mjx_graphrl.policies.layers import MLP, PRECISION, LogStd, activation
 
 BACKENDS = ("dense", "segment")
@@ -204,7 +204,7 @@ class RecGCN(nn.Module):
     # Mean pooling keeps the value's scale independent of the number of nodes.
     value = MLP((*cfg.head_sizes, 1), cfg.activation, name="critic")(jnp.mean(x_critic, axis=0))[0]
     # One log-std per node output slot (not per actuator) keeps the params independent of graph size.
-    log_std = LogStd(self.slots, cfg.log_std_init)()[slots]
+    log_std = static_take(LogStd(self.slots, cfg.log_std_init)(), slots)
     return jnp.concatenate(new_hidden, axis=-1), PolicyOutput(mean, log_std, value)
 
 
