@@ -110,6 +110,20 @@ def test_same_seed_same_metrics_and_vmap_over_seeds():
   np.testing.assert_allclose(np.asarray(v["loss"][1]), np.asarray(c["loss"]), rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("name", ["mlp", "gcn"])
+def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
+  env = CueProbe(length=2)
+  cfg = PPOConfig(**{**PROBE, "total_timesteps": 2 * 64 * 4})
+  policy = make_policy(name, env, hidden_size=8) if name == "gcn" else make_policy(name, env, hidden_sizes=(8,))
+  runs = [jax.jit(make_train(cfg, env, p).train)(jax.random.PRNGKey(0))
+          for p in (policy, policy._replace(recurrent=True))]  # recurrent: the scan replay path
+  (state, m), (state_scan, m_scan) = runs
+  for k in ("loss", "approx_kl", "entropy"):
+    np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_scan[k]), rtol=1e-5, atol=1e-6)
+  for a, b in zip(jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(state_scan.params)):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+
+
 def test_non_finite_updates_are_skipped():
   env = CueProbe(length=1, nan_reward=True)
   state, metrics, _ = train_probe(env, "mlp", updates=2)

@@ -216,6 +216,12 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
   def sequence_outputs(params, stats, obs, h0, done):
     """Replay sequences from their initial hidden state. obs leaves [M, L, ...], h0 [M, ...], done
     [M, L] -> (mean [M, L, A], log_std [M, L, A], value [M, L])."""
+    if not policy.recurrent:  # nothing to carry between steps: one batched apply over all M * L steps
+      m, steps = done.shape
+      flat = jax.tree_util.tree_map(lambda x: x.reshape(m * steps, *x.shape[2:]), obs)
+      _, out = batched_apply(params, normalized(stats, flat), batched_hidden(m * steps))
+      return jax.tree_util.tree_map(lambda x: x.reshape(m, steps, *x.shape[1:]), out)
+
     def step(h, xs):
       o, d = xs
       new_h, out = batched_apply(params, normalized(stats, o), h)

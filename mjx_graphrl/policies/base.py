@@ -40,8 +40,9 @@ class Policy(NamedTuple):
 
 def static_take(x: jax.Array, index: np.ndarray) -> jax.Array:
   """x [M] at a static integer index [A] -> [A]: a slice where the index is a run of consecutive
-  positions, a broadcast where it is constant, a tile where it repeats such a run, else a gather. A gather's gradient is a scatter-add, and
-  scatters are slow on GPUs in jaxlib 0.10-0.11; a slice's is a pad and a broadcast's a sum."""
+  positions, a broadcast where it is constant, a tile where it repeats such a run, else a gather.
+  A gather's gradient is a scatter-add, and scatters are slow on GPUs in jaxlib 0.10-0.11; a
+  slice's gradient is a pad and a broadcast's a sum."""
   index = np.asarray(index, np.int64).reshape(-1)
   if index.size and np.all(np.diff(index) == 1):
     return jax.lax.slice_in_dim(x, int(index[0]), int(index[-1]) + 1)
