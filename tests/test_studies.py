@@ -110,12 +110,15 @@ def test_bad_names_exit_2():
 
 
 def test_locomotion_runs_the_chosen_experiments_in_order():
+  from mjx_graphrl.errors import ConfigError
   from mjx_graphrl.studies.locomotion import EXPERIMENTS, settings
 
   assert settings("full").experiments == tuple(EXPERIMENTS)
   picked = settings("full", seeds=3, experiments=("fig5_5", "fig5_1", "fig5_5"))
   assert picked.experiments == ("fig5_5", "fig5_1") and picked.algo.num_seeds == 3
   assert picked.algo.total_timesteps == settings("full").algo.total_timesteps
+  with pytest.raises(ConfigError, match="no locomotion experiment named; valid choices: fig5_1, "):
+    settings("full", experiments=())
 
 
 def test_ppo_set_overrides_the_scale_and_seeds_win():

@@ -65,9 +65,10 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
     s = LocomotionSettings(tuple(EXPERIMENTS), algo)
   if experiments is not None:
     unknown = [e for e in experiments if e not in EXPERIMENTS]
-    if unknown or not experiments:
-      raise ConfigError(f"unknown locomotion experiment '{unknown[0] if unknown else ''}'; "
-                        f"valid choices: {', '.join(EXPERIMENTS)}")
+    if unknown:
+      raise ConfigError(f"unknown locomotion experiment '{unknown[0]}'; valid choices: {', '.join(EXPERIMENTS)}")
+    if not experiments:
+      raise ConfigError(f"no locomotion experiment named; valid choices: {', '.join(EXPERIMENTS)}")
     s = dataclasses.replace(s, experiments=tuple(dict.fromkeys(experiments)))
   return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
