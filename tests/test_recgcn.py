@@ -132,6 +132,22 @@ def test_chebyshev_dense_and_segment_agree():
   assert dense.shape == (5, n, 4)
   np.testing.assert_allclose(dense, segment, atol=ATOL)
   np.testing.assert_array_equal(np.asarray(lap)[n - 1], 0.0)  # the isolated node has no Laplacian row
+  # A constant operator: all terms from the precomputed polynomials in one matmul, also under jit
+  # (where the Laplacian stays a constant) and for every K.
+  from mjx_graphrl.policies.base import DenseOperator
+
+  for k in (1, 2, 3, 6):
+    chain = cheb.chebyshev_basis(x, lambda v: cheb.propagate_dense(lap, v), k)
+    for basis in (cheb.chebyshev_basis(x, DenseOperator(lap), k),
+                  jax.jit(lambda v, k=k: cheb.chebyshev_basis(v, DenseOperator(lap), k))(x)):
+      assert basis.shape == (k, n, 4)
+      np.testing.assert_allclose(basis, chain, atol=ATOL)
+  assert str(jax.make_jaxpr(lambda v: cheb.chebyshev_basis(v, DenseOperator(lap), 6))(x)).count("dot_general") == 1
+  # A per-step (traced) operator falls back to the recurrence.
+  traced = jax.jit(lambda v, op: cheb.chebyshev_basis(v, DenseOperator(op), 6))(x, lap)
+  np.testing.assert_allclose(traced, cheb.chebyshev_basis(x, lambda v: cheb.propagate_dense(lap, v), 6), atol=ATOL)
+  np.testing.assert_allclose(cheb.chebyshev_polynomials(lap, 3)[n:] @ np.asarray(x),
+                             2 * np.asarray(lap) @ np.asarray(lap) @ np.asarray(x) - np.asarray(x), atol=ATOL)
 
 
 def test_params_from_pyg_temporal_rejects_bad_state_dicts():

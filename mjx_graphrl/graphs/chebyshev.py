@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_graphrl.graphs.message_passing import HIGHEST, aggregate_segment
 
@@ -55,8 +56,35 @@ def propagate_segment(x: jax.Array, senders: jax.Array, receivers: jax.Array,
   return aggregate_segment(x, senders, receivers, laplacian_weights)
 
 
+def _concrete(value) -> np.ndarray | None:
+  """A constant's numpy value; None for None or a traced value (a per-step graph)."""
+  if value is None:
+    return None
+  try:
+    return np.asarray(value)
+  except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+    return None
+
+
+def chebyshev_polynomials(laplacian, k: int) -> np.ndarray:
+  """T_1(L^), ..., T_{K-1}(L^) of a concrete L^ [N, N], stacked [(K-1) * N, N] float32 (computed in
+  float64 with the recurrence T_k = 2 L^ T_{k-1} - T_{k-2})."""
+  lap = np.asarray(laplacian, np.float64)
+  polys = [np.eye(len(lap)), lap]
+  for _ in range(2, k):
+    polys.append(2.0 * lap @ polys[-1] - polys[-2])
+  return np.concatenate(polys[1:k]).astype(np.float32)
+
+
 def chebyshev_basis(x: jax.Array, propagate: Callable[[jax.Array], jax.Array], k: int) -> jax.Array:
-  """[Tx_0, ..., Tx_{K-1}] of x [N, F] -> [K, N, F]; K = 1 uses no neighbours."""
+  """[Tx_0, ..., Tx_{K-1}] of x [N, F] -> [K, N, F]; K = 1 uses no neighbours.
+
+  Where `propagate` carries a constant dense `operator` (a static graph), the K - 1 propagated terms
+  are one matmul with the precomputed [T_1(L^); ...; T_{K-1}(L^)] instead of K - 1 dependent ones."""
+  op = _concrete(getattr(propagate, "operator", None))
+  if k > 2 and op is not None:
+    rest = jnp.matmul(jnp.asarray(chebyshev_polynomials(op, k)), x, precision=HIGHEST)  # [(K-1) N, F]
+    return jnp.concatenate([x[None], rest.reshape(k - 1, *x.shape)])
   basis = [x]
   if k > 1:
     basis.append(propagate(x))

@@ -109,9 +109,19 @@ def graph_propagator(env, obs, operator: str, backend: str) -> Callable[[jax.Arr
     return _segment_propagator(operator, senders, receivers, n, None)
 
 
+class DenseOperator:
+  """x [N, F] -> op @ x for an operator op [N, N]. Where op is a constant of the program (a static
+  graph), `chebyshev_basis` reads `operator` to build all its terms in one matmul."""
+
+  def __init__(self, op: jax.Array):
+    self.operator = op
+
+  def __call__(self, x: jax.Array) -> jax.Array:
+    return jnp.matmul(self.operator, x, precision=mp.HIGHEST)
+
+
 def _dense_propagator(operator: str, adjacency: jax.Array) -> Callable[[jax.Array], jax.Array]:
-  op = mp.gcn_normalize(adjacency) if operator == "gcn" else cheb.scaled_laplacian(adjacency)
-  return lambda x: jnp.matmul(op, x, precision=mp.HIGHEST)
+  return DenseOperator(mp.gcn_normalize(adjacency) if operator == "gcn" else cheb.scaled_laplacian(adjacency))
 
 
 def _segment_propagator(operator: str, senders, receivers, n: int, weights) -> Callable[[jax.Array], jax.Array]:
