@@ -33,7 +33,10 @@ def as_dict(node):
 
 @pytest.mark.parametrize("policy", sorted(p.stem for p in (CONFIGS / "policy").glob("*.yaml")))
 def test_policy_files_list_every_field(policy):
+  from mjx_graphrl.policies import PRECISIONS
+
   name, fields = as_dict(composed(f"policy={policy}").policy)
+  assert fields.pop("precision") in PRECISIONS  # make_policy's own setting, common to all policies
   cls = POLICY_CLASSES[name]
   assert set(fields) == {f.name for f in dataclasses.fields(cls)}
   build_config(cls, fields, name)

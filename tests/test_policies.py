@@ -286,3 +286,68 @@ def test_creature_policy_gradients_need_no_scatter(name):
     return jnp.sum(out.mean) + jnp.sum(out.log_std) + out.value
 
   assert "scatter" not in str(jax.make_jaxpr(jax.grad(loss))(params))
+
+
+def _dot_precisions(fn, *args) -> list[str]:
+  """The precision of every dot_general in fn's jaxpr (nested jaxprs included)."""
+  import re
+
+  return re.findall(r"precision=(\([^)]*\)|\w+)", str(jax.make_jaxpr(fn)(*args)))
+
+
+@pytest.mark.parametrize("name", ["mlp", "gcn", "recgcn", "consensus"])
+@pytest.mark.parametrize("precision, expected", [("float32", "(Precision.HIGHEST, Precision.HIGHEST)"),
+                                                 ("bf16_3x", "BF16_BF16_F32_X3")])
+def test_policy_precision_reaches_every_matmul_and_its_gradient(name, precision, expected, swarm):
+  """A policy's precision sets every matmul of the forward pass and of the gradient, whichever graph
+  operator the policy uses: a per-step adjacency (the swarm) or a creature's static graph (whose
+  Chebyshev terms are one precomputed matmul). Traced only: XLA's CPU dot cannot run bf16_3x."""
+  import importlib
+
+  from mjx_graphrl.policies import POLICIES
+  from mjx_graphrl.policies.base import with_precision
+
+  module, factory = POLICIES[name]
+  cases = [(swarm[0], first(swarm[1]))]
+  if name in ("gcn", "recgcn"):
+    env = centipede(6)
+    cases.append((env, {"nodes": jnp.ones((env.num_nodes, 3))}))
+  for env, obs in cases:
+    policy = with_precision(getattr(importlib.import_module(module), factory)(env), precision)
+    assert policy.precision == precision
+    params = make_policy(name, env).init(jax.random.PRNGKey(0), obs)
+
+    def loss(p, obs=obs, policy=policy):
+      _, out = policy.apply(p, obs, policy.initial_hidden())
+      return jnp.sum(out.mean) + out.value
+
+    forward, backward = _dot_precisions(loss, params), _dot_precisions(jax.grad(loss), params)
+    assert forward and len(backward) > len(forward)
+    assert set(forward) == set(backward) == {expected}
+
+
+def test_gconv_gru_apply_stays_float32_under_a_lower_global_precision():
+  """The PyG-Temporal interop function keeps float32 whatever the caller's default."""
+  from mjx_graphrl.policies.recgcn import gconv_gru_apply
+
+  s, r = np.array([0, 1, 1, 2], np.int32), np.array([1, 0, 2, 1], np.int32)
+  params = {c: {"weight": jnp.ones((3, 2 if "_x_" in c else 4, 4)), "bias": jnp.zeros(4)}
+            for c in ("conv_x_z", "conv_x_r", "conv_x_h", "conv_h_z", "conv_h_r", "conv_h_h")}
+  with jax.default_matmul_precision("bfloat16"):
+    precisions = _dot_precisions(lambda x: gconv_gru_apply(params, x, s, r), jnp.ones((3, 2)))
+  assert precisions and set(precisions) == {"(Precision.HIGHEST, Precision.HIGHEST)"}
+
+
+def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_cpu():
+  with pytest.raises(ConfigError, match="unknown policy precision 'fp8'; valid choices: float32"):
+    make_policy("gcn", centipede(2), precision="fp8")
+  if jax.default_backend() != "cpu":
+    pytest.skip("the float32 fallback is for CPUs")
+  env = centipede(2)
+  with pytest.warns(UserWarning, match="applies on GPUs only"):
+    policy = make_policy("gcn", env, precision="bf16_3x")
+  assert policy.precision == "float32"
+  obs = {"nodes": jnp.ones((env.num_nodes, 3))}
+  params = policy.init(jax.random.PRNGKey(0), obs)
+  assert set(_dot_precisions(lambda p: policy.apply(p, obs)[1].value, params)) == {
+    "(Precision.HIGHEST, Precision.HIGHEST)"}

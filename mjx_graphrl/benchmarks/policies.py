@@ -20,7 +20,7 @@ import jraph
 import numpy as np
 
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
-from mjx_graphrl.policies import make_policy
+from mjx_graphrl.policies import PRECISIONS, make_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +92,8 @@ def parse_args(argv):
   p.add_argument("--batch-sizes", type=int, nargs="+", default=[4096, 16384, 65536], help="envs per call")
   p.add_argument("--policies", nargs="+", default=["gcn", "recgcn"], choices=["gcn", "recgcn"])
   p.add_argument("--backends", nargs="+", default=["dense", "segment"], choices=["dense", "segment"])
+  p.add_argument("--precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
+                 help="policy matmul precisions (policy.precision)")
   p.add_argument("--modes", nargs="+", default=["forward", "train"], choices=["forward", "train"],
                  help="train = forward + backward + SGD step")
   p.add_argument("--legs", type=int, default=18, help="legs of the centipede graph (even)")
@@ -119,8 +121,9 @@ def main(argv: list[str]) -> int:
   graph_name = args.env or f"centipede{args.legs}"
   info = machine_info()
   rows = []
-  for name, backend, mode, batch in itertools.product(args.policies, args.backends, args.modes, args.batch_sizes):
-    overrides = {"backend": backend, "hidden_size": args.hidden_size}
+  for name, precision, backend, mode, batch in itertools.product(args.policies, args.precisions, args.backends,
+                                                                 args.modes, args.batch_sizes):
+    overrides = {"backend": backend, "hidden_size": args.hidden_size, "precision": precision}
     if name == "recgcn":
       overrides["k"] = args.k
     policy = make_policy(name, env, **overrides)
@@ -131,7 +134,8 @@ def main(argv: list[str]) -> int:
     timing = time_steady(make_step(policy, mode), (params, nodes, hidden, jnp.zeros(())),
                          max_warmup_calls=args.max_warmup_calls, timed_calls=args.timed_calls)
     rows.append({
-      "benchmark": "policies", "policy": name, "backend": backend, "mode": mode, "batch": batch,
+      "benchmark": "policies", "policy": name, "precision": policy.precision, "backend": backend, "mode": mode,
+      "batch": batch,
       "graph": graph_name, "nodes": env.num_nodes, "edges": int(env.graph.senders.shape[0]),
       "features": args.features, "hidden_size": args.hidden_size, "k": args.k if name == "recgcn" else None,
       "per_call_ms": 1e3 * timing["per_call_s"], "env_steps_per_s": batch / timing["per_call_s"],
@@ -139,20 +143,25 @@ def main(argv: list[str]) -> int:
     })
     write_jsonl(rows[-1:], args.out)
   print()
-  print(format_table(rows, [("policy", "policy"), ("mode", "mode"), ("batch", "envs"), ("backend", "backend"),
+  print(format_table(rows, [("policy", "policy"), ("precision", "precision"), ("mode", "mode"), ("batch", "envs"),
+                            ("backend", "backend"),
                             ("per_call_ms", "ms / call"), ("env_steps_per_s", "env-steps / s"),
                             ("compile_s", "compile s")]))
   # dense vs segment side by side: which backend should be the default on this card.
-  by_key = {(r["policy"], r["mode"], r["batch"], r["backend"]): r["per_call_ms"] for r in rows}
+  by_key = {(r["policy"], r["precision"], r["mode"], r["batch"], r["backend"]): r["per_call_ms"] for r in rows}
   pairs = []
-  for name, mode, batch in itertools.product(args.policies, args.modes, args.batch_sizes):
-    dense, segment = by_key.get((name, mode, batch, "dense")), by_key.get((name, mode, batch, "segment"))
+  ran = sorted({r["precision"] for r in rows})  # what ran: CPUs run every choice in float32
+  for name, precision, mode, batch in itertools.product(args.policies, ran, args.modes, args.batch_sizes):
+    dense = by_key.get((name, precision, mode, batch, "dense"))
+    segment = by_key.get((name, precision, mode, batch, "segment"))
     if dense is not None and segment is not None:
-      pairs.append({"policy": name, "mode": mode, "batch": batch, "dense": dense, "segment": segment,
+      pairs.append({"policy": name, "precision": precision, "mode": mode, "batch": batch, "dense": dense,
+                    "segment": segment,
                     "speedup": segment / dense, "faster": "dense" if dense <= segment else "segment"})
   if pairs:
     print()
-    print(format_table(pairs, [("policy", "policy"), ("mode", "mode"), ("batch", "envs"), ("dense", "dense ms"),
+    print(format_table(pairs, [("policy", "policy"), ("precision", "precision"), ("mode", "mode"), ("batch", "envs"),
+                               ("dense", "dense ms"),
                                ("segment", "segment ms"), ("speedup", "segment / dense"), ("faster", "faster")]))
   print(f"\n{info['device']} ({info['platform']}), jax {info['versions']['jax']}, {graph_name}: "
         f"{env.num_nodes} nodes, F = {args.features}, H = {args.hidden_size}, recgcn K = {args.k}")

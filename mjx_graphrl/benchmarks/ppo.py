@@ -4,8 +4,9 @@ Parts (choose with --parts):
   brax     our PPO + MLP on Brax's ant (mjx) vs Brax's own PPO trainer, Brax's notebook settings
            (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
            lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each.
-  policies legged18 with mlp, gcn and recgcn: training env-steps/s and the ratio to raw stepping of
-           the same env and batch; the last one (recgcn) is seed 001's whole budget, timed with compile.
+  policies legged18 with mlp, gcn and recgcn (one run per --recgcn-precisions): training env-steps/s
+           and the ratio to raw stepping of the same env and batch; each run is seed 001's whole budget
+           (10M steps), timed with compile.
   seeds    1 vs 16 vmapped seeds: aggregate env-steps/s.
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
 after compilation far slower); wall times include everything, compile too.
@@ -22,7 +23,7 @@ import jax.numpy as jnp
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.envs import make_env
-from mjx_graphrl.policies import make_policy
+from mjx_graphrl.policies import PRECISIONS, make_policy
 
 BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,
                  "gamma": 0.97, "learning_rate": 3e-4, "ent_coef": 1e-2, "reward_scaling": 10.0,
@@ -54,14 +55,14 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
           "reward": float(ev["eval_return"].mean())}
 
 
-def raw_steps_per_s(env, num_envs: int, steps: int = 50) -> float:
+def raw_steps_per_s(env, num_envs: int, steps: int = 20) -> float:
   """Steady random-action stepping rate of the same env, with auto-reset as training steps it (the
   envs benchmark's stepper and warm-up)."""
   from mjx_graphrl.benchmarks.envs import make_stepper
   from mjx_graphrl.envs.wrappers import AutoReset
 
   init, call = make_stepper(AutoReset(env), num_envs, steps)
-  timing = time_steady(call, init(jax.random.PRNGKey(0)), max_warmup_calls=200, timed_calls=20)
+  timing = time_steady(call, init(jax.random.PRNGKey(0)), max_warmup_calls=150, timed_calls=20)
   return num_envs * steps / timing["per_call_s"]
 
 
@@ -107,6 +108,8 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--num-envs", type=int, default=4096)
   parser.add_argument("--chunks", type=int, default=10)
   parser.add_argument("--warmup-chunks", type=int, default=2)
+  parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
+                      help="policies part: one recgcn run per policy.precision")
   parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
   parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
   parser.add_argument("--out", default=None, help="append JSON lines here")
@@ -133,12 +136,15 @@ def main(argv: list[str]) -> int:
     env = make_env("legged18")
     raw = raw_steps_per_s(env, n_env)
     base = None
-    for name in ("mlp", "gcn", "recgcn"):
+    # gcn last: on a short device lease, the targets' pair (mlp, recgcn) comes first.
+    runs = [("mlp", "float32")] + [("recgcn", p) for p in args.recgcn_precisions] + [("gcn", "float32")]
+    for name, precision in runs:
       cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
                       num_minibatches=32, update_epochs=4, reward_scaling=10.0)
-      r = train_timed(cfg, env, make_policy(name, env), args.chunks, args.warmup_chunks)
+      policy = make_policy(name, env, precision=precision)
+      r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
       base = base or r["steady_steps_per_s"]
-      rows.append({"benchmark": "ppo_legged18", "policy": name, "num_envs": n_env, **r,
+      rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env, **r,
                    "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
                    "over_mlp": r["steady_steps_per_s"] / base, **info})
       write_jsonl(rows[-1:], args.out)
@@ -155,7 +161,7 @@ def main(argv: list[str]) -> int:
                    "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
       write_jsonl(rows[-1:], args.out)
 
-  cols = [("benchmark", "benchmark"), ("policy", "policy"), ("num_seeds", "seeds"),
+  cols = [("benchmark", "benchmark"), ("policy", "policy"), ("precision", "precision"), ("num_seeds", "seeds"),
           ("steady_steps_per_s", "env-steps/s"), ("ours_steps_per_s", "ours steps/s"),
           ("brax_steps_per_s", "brax steps/s"), ("train_over_raw", "train/raw"), ("over_mlp", "vs mlp"),
           ("aggregate_over_one_seed", "vs 1 seed"), ("reward", "reward"), ("ours_reward", "ours reward"),

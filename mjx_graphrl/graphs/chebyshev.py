@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_graphrl.graphs.message_passing import HIGHEST, aggregate_segment
+from mjx_graphrl.graphs.message_passing import aggregate_segment
 
 
 def _inv_sqrt_or_zero(deg: jax.Array) -> jax.Array:
@@ -46,7 +46,7 @@ def scaled_laplacian_edges(senders: jax.Array, receivers: jax.Array, num_nodes: 
 
 def propagate_dense(laplacian: jax.Array, x: jax.Array) -> jax.Array:
   """L^ [N, N] @ x [N, F] -> [N, F]."""
-  return jnp.matmul(laplacian, x, precision=HIGHEST)
+  return jnp.matmul(laplacian, x)
 
 
 def propagate_segment(x: jax.Array, senders: jax.Array, receivers: jax.Array,
@@ -83,7 +83,7 @@ def chebyshev_basis(x: jax.Array, propagate: Callable[[jax.Array], jax.Array], k
   are one matmul with the precomputed [T_1(L^); ...; T_{K-1}(L^)] instead of K - 1 dependent ones."""
   op = _concrete(getattr(propagate, "operator", None))
   if k > 2 and op is not None:
-    rest = jnp.matmul(jnp.asarray(chebyshev_polynomials(op, k)), x, precision=HIGHEST)  # [(K-1) N, F]
+    rest = jnp.matmul(jnp.asarray(chebyshev_polynomials(op, k)), x)  # [(K-1) N, F]
     return jnp.concatenate([x[None], rest.reshape(k - 1, *x.shape)])
   basis = [x]
   if k > 1:
@@ -95,4 +95,4 @@ def chebyshev_basis(x: jax.Array, propagate: Callable[[jax.Array], jax.Array], k
 
 def cheb_conv(weight: jax.Array, bias: jax.Array, basis: jax.Array) -> jax.Array:
   """sum_k basis[k] @ weight[k] + bias: weight [K, F, O], bias [O], basis [K, N, F] -> [N, O]."""
-  return jnp.einsum("knf,kfo->no", basis, weight, precision=HIGHEST) + bias
+  return jnp.einsum("knf,kfo->no", basis, weight) + bias

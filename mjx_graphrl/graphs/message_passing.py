@@ -7,7 +7,8 @@ They compute the same thing; which is faster depends on graph size and on the ja
 
 Convention shared with `chebyshev.py`: a dense adjacency has A[i, j] = weight of the edge j -> i
 (sender j, receiver i), so that aggregation is `A @ x`; edge lists give both directions of an
-undirected edge.
+undirected edge. Matmuls here (and in `chebyshev.py`) run at the caller's
+`jax.default_matmul_precision`: a policy sets it from its `precision` setting (float32 by default).
 """
 
 from __future__ import annotations
@@ -15,8 +16,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-HIGHEST = jax.lax.Precision.HIGHEST  # TF32 matmuls have silently hurt RL on GPUs
 
 
 def gcn_normalize(adjacency: jax.Array) -> jax.Array:
@@ -31,7 +30,7 @@ def gcn_normalize(adjacency: jax.Array) -> jax.Array:
 
 def gcn_aggregate_dense(norm_adjacency: jax.Array, x: jax.Array) -> jax.Array:
   """[N, N] @ [N, F] -> [N, F]."""
-  return jnp.matmul(norm_adjacency, x, precision=HIGHEST)
+  return jnp.matmul(norm_adjacency, x)
 
 
 def gcn_edges(senders: jax.Array, receivers: jax.Array, num_nodes: int,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.policies.base import Policy, PolicyOutput, reset_hidden
+from mjx_graphrl.policies.base import PRECISIONS, Policy, PolicyOutput, check_precision, reset_hidden, with_precision
 
 # name -> (module, factory); factories take (env, **overrides).
 POLICIES: dict[str, tuple[str, str]] = {
@@ -20,12 +20,14 @@ def policy_names() -> list[str]:
   return sorted(POLICIES)
 
 
-def make_policy(name: str, env, **overrides) -> Policy:
-  """Build policy `name` for `env`; ConfigError (one line) for an unknown name or bad value."""
+def make_policy(name: str, env, precision: str = "float32", **overrides) -> Policy:
+  """Build policy `name` for `env`, its matmuls at `precision` (see `base.PRECISIONS`); ConfigError
+  (one line) for an unknown name or bad value."""
   if name not in POLICIES:
     raise ConfigError(f"unknown policy '{name}'; valid choices: {', '.join(policy_names())}")
+  precision = check_precision(precision)
   module, factory = POLICIES[name]
-  return getattr(importlib.import_module(module), factory)(env, **overrides)
+  return with_precision(getattr(importlib.import_module(module), factory)(env, **overrides), precision)
 
 
-__all__ = ["POLICIES", "Policy", "PolicyOutput", "make_policy", "policy_names", "reset_hidden"]
+__all__ = ["POLICIES", "PRECISIONS", "Policy", "PolicyOutput", "make_policy", "policy_names", "reset_hidden"]

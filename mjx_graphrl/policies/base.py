@@ -3,6 +3,7 @@ state is reset, and how an env's graph becomes the operator a graph policy appli
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -10,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.graphs import chebyshev as cheb
 from mjx_graphrl.graphs import message_passing as mp
 
@@ -36,6 +38,44 @@ class Policy(NamedTuple):
   apply: Callable[[Any, Any, Any], tuple[Any, PolicyOutput]]
   initial_hidden: Callable[[], Any] = lambda: ()
   recurrent: bool = False
+  precision: str = "float32"
+  """The matmul precision init and apply run at (a key of PRECISIONS), as set by `with_precision`."""
+
+
+# policy.precision -> what `jax.default_matmul_precision` takes. float32 is the default because the
+# GPU's own default (TF32) has silently hurt RL; the bf16 algorithms run on tensor cores (bf16_3x
+# splits each float32 into two bf16 parts: far more accurate than TF32). XLA's CPU dot lacks most of them.
+PRECISIONS = {"float32": "float32", "bf16_6x": "BF16_BF16_F32_X6", "bf16_3x": "BF16_BF16_F32_X3",
+              "bf16": "BF16_BF16_F32", "tf32": "TF32_TF32_F32"}
+
+
+def check_precision(precision: str) -> str:
+  """A `policy.precision` name -> the one this backend runs: ConfigError (one line) for an unknown name,
+  before anything compiles; on a CPU every choice runs in float32 (with a warning), so one config
+  serves both."""
+  if precision not in PRECISIONS:
+    raise ConfigError(f"unknown policy precision '{precision}'; valid choices: {', '.join(PRECISIONS)}")
+  if precision != "float32" and jax.default_backend() == "cpu":
+    warnings.warn(f"policy precision '{precision}' applies on GPUs only; on this CPU the policy runs in float32",
+                  stacklevel=3)
+    return "float32"
+  return precision
+
+
+def with_precision(policy: Policy, precision: str) -> Policy:
+  """The same policy with every matmul of init and apply (and so of their gradients, which inherit
+  it) at `precision`, a key of PRECISIONS; set while tracing, so it holds inside any jit."""
+  value = PRECISIONS[precision]
+
+  def init(key, obs):
+    with jax.default_matmul_precision(value):
+      return policy.init(key, obs)
+
+  def apply(params, obs, hidden=()):
+    with jax.default_matmul_precision(value):
+      return policy.apply(params, obs, hidden)
+
+  return policy._replace(init=init, apply=apply, precision=precision)
 
 
 def static_take(x: jax.Array, index: np.ndarray) -> jax.Array:
@@ -117,7 +157,7 @@ class DenseOperator:
     self.operator = op
 
   def __call__(self, x: jax.Array) -> jax.Array:
-    return jnp.matmul(self.operator, x, precision=mp.HIGHEST)
+    return jnp.matmul(self.operator, x)
 
 
 def _dense_propagator(operator: str, adjacency: jax.Array) -> Callable[[jax.Array], jax.Array]:

@@ -51,7 +51,7 @@ def consensus_inputs(offsets: jax.Array, adjacency: jax.Array, normalization: st
   """offsets [N, 2] = sum_j A_ij (p_j - p_i); adjacency [N, N] -> (M [N, 2], Phi [N, 2])."""
   c = adjacency.shape[-1] - 1.0 if normalization == "n_minus_1" else 1.0
   m = offsets / c
-  phi = jnp.matmul(adjacency, m, precision=jax.lax.Precision.HIGHEST) / c
+  phi = jnp.matmul(adjacency, m) / c
   return m, phi
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from mjx_graphrl.config import build_config, check
 from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator, static_take
-from mjx_graphrl.policies.layers import PRECISION, LogStd, ValueHead, activation
+from mjx_graphrl.policies.layers import LogStd, ValueHead, activation
 
 BACKENDS = ("dense", "segment")
 
@@ -55,7 +55,7 @@ class GraphConv(nn.Module):
 
   @nn.compact
   def __call__(self, x: jax.Array, aggregate: Callable[[jax.Array], jax.Array]) -> jax.Array:
-    return aggregate(nn.Dense(self.features, precision=PRECISION)(x))
+    return aggregate(nn.Dense(self.features)(x))
 
 
 class GCN(nn.Module):
@@ -73,10 +73,10 @@ class GCN(nn.Module):
   @nn.compact
   def __call__(self, nodes: jax.Array, aggregate: Callable[[jax.Array], jax.Array]):
     act = activation(self.activation)
-    h = act(nn.Dense(self.hidden_size, precision=PRECISION)(nodes))
+    h = act(nn.Dense(self.hidden_size)(nodes))
     for _ in range(self.num_layers):
       h = h + act(GraphConv(self.hidden_size)(h, aggregate))
-    return nn.Dense(self.slots, precision=PRECISION)(h), h
+    return nn.Dense(self.slots)(h), h
 
 
 class GraphActorCritic(nn.Module):

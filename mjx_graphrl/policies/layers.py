@@ -10,9 +10,6 @@ import jax.numpy as jnp
 
 from mjx_graphrl.config import check
 
-# Explicit float32 matmuls: the GPU default (TF32) has silently hurt RL training.
-PRECISION = jax.lax.Precision.HIGHEST
-
 ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "swish": nn.swish, "elu": nn.elu}
 
 
@@ -31,7 +28,7 @@ class MLP(nn.Module):
   def __call__(self, x: jax.Array) -> jax.Array:
     act = activation(self.activation)
     for i, size in enumerate(self.sizes):
-      x = nn.Dense(size, precision=PRECISION)(x)
+      x = nn.Dense(size)(x)
       if i < len(self.sizes) - 1:
         x = act(x)
     return x

@@ -26,7 +26,7 @@ from mjx_graphrl.config import build_config, check
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.graphs import chebyshev as cheb
 from mjx_graphrl.policies.base import Policy, PolicyOutput, gather_actions, graph_propagator, num_nodes, static_take
-from mjx_graphrl.policies.layers import MLP, PRECISION, LogStd, activation
+from mjx_graphrl.policies.layers import MLP, LogStd, activation
 
 BACKENDS = ("dense", "segment")
 # PyG-Temporal's six ChebConvs: input (x) or hidden (h) side, for the update (z), reset (r) and
@@ -105,13 +105,14 @@ def gconv_gru_apply(params: Mapping, x: jax.Array, senders: jax.Array, receivers
 
   x [N, F]; senders, receivers int [E] listing both directions of each undirected edge (PyG's
   edge_index[0] and edge_index[1]); h [N, H] (None: zeros, as PyG); edge_weight [E] optional.
-  Returns h' [N, H].
+  Returns h' [N, H]. Matmuls run in float32 (not the GPU's TF32 default), as PyTorch's do.
   """
   s, r = jnp.asarray(senders), jnp.asarray(receivers)
   lap_w = cheb.scaled_laplacian_edges(s, r, x.shape[0], edge_weight)
   if h is None:
     h = jnp.zeros((x.shape[0], params["conv_h_z"]["weight"].shape[-1]), x.dtype)
-  return gconv_gru_step(params, x, h, lambda v: cheb.propagate_segment(v, s, r, lap_w))
+  with jax.default_matmul_precision("float32"):
+    return gconv_gru_step(params, x, h, lambda v: cheb.propagate_segment(v, s, r, lap_w))
 
 
 def params_from_pyg_temporal(state_dict: Mapping, prefix: str = "") -> dict:
@@ -182,7 +183,7 @@ class RecGCN(nn.Module):
     cfg, act = self.cfg, activation(self.cfg.activation)
     x = nodes
     if cfg.encoder_size:
-      x = act(nn.Dense(cfg.encoder_size, precision=PRECISION, name="encoder")(x))
+      x = act(nn.Dense(cfg.encoder_size, name="encoder")(x))
     towers = 2 if cfg.separate_critic else 1
     states = jnp.split(hidden, towers * cfg.num_layers, axis=-1)
 
