@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -40,6 +41,13 @@ def sharding_for(config: PPOConfig):
   if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
   return device_sharding(config.num_envs) if config.num_seeds == 1 else None
+
+
+def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
+  """Start tracing and compiling `jitted` for `args` on a worker thread: a Future of the executable
+  (called without its static args). XLA compiles outside the GIL, so the evaluation's and the last
+  chunk's compiles overlap the first chunk's instead of adding to the wall time."""
+  return pool.submit(lambda: jitted.lower(*args).compile())
 
 
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
@@ -82,12 +90,15 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}", disable=not main)
   t0, last, rate = time.perf_counter(), {}, float("nan")
-  with StopRequest() as stop:
+  sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})
+  with StopRequest() as stop, ThreadPoolExecutor(max_workers=1 + len(sizes)) as pool:
+    chunk_exe = {n: compile_ahead(pool, chunk, state, n) for n in sizes}
+    eval_exe = compile_ahead(pool, evaluate, state, eval_keys)
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
-        state, metrics = chunk(state, bound - done_updates)
-        ev = multihost.to_host(evaluate(state, eval_keys))
+        state, metrics = chunk_exe[bound - done_updates].result()(state)
+        ev = multihost.to_host(eval_exe.result()(state, eval_keys))
         metrics = multihost.to_host(metrics)
         chunk_s = time.perf_counter() - t_chunk
         rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s

@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import argparse
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
 
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
+from mjx_graphrl.algos.ppo_run import compile_ahead
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import PRECISIONS, make_policy
@@ -40,12 +42,15 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
   per_chunk = max(1, config.num_updates // chunks)
   chunk = jax.jit(lambda s: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=per_chunk))
   times = []
-  for _ in range(config.num_updates // per_chunk):
-    t = time.perf_counter()
-    state, metrics = chunk(state)
-    jax.block_until_ready(metrics)
-    times.append(time.perf_counter() - t)
-  ev = jax.device_get(jax.jit(jax.vmap(fns.evaluate))(state, keys))
+  with ThreadPoolExecutor(2) as pool:  # as train.py: the evaluation compiles while training runs
+    chunk_exe = compile_ahead(pool, chunk, state)
+    eval_exe = compile_ahead(pool, jax.jit(jax.vmap(fns.evaluate)), state, keys)
+    for _ in range(config.num_updates // per_chunk):
+      t = time.perf_counter()
+      state, metrics = chunk_exe.result()(state)
+      jax.block_until_ready(metrics)
+      times.append(time.perf_counter() - t)
+    ev = jax.device_get(eval_exe.result()(state, keys))
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
   steady = times[min(warmup_chunks, len(times) - 1):]
