@@ -69,6 +69,9 @@ def launch(raw: dict, resolved_yaml: str) -> None:
       raise ConfigError("distributed: give run_dir=<path all processes share> (a dated default would differ)")
     from mjx_graphrl import multihost
     multihost.initialize(**dist)  # before any JAX computation, so that jax.devices() spans all hosts
+  if raw.get("compile_cache"):
+    import jax
+    jax.config.update("jax_compilation_cache_dir", str(Path(raw["compile_cache"]).expanduser()))
   env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, env, **policy_cfg)
   if algo_name == "imitation":

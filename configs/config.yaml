@@ -13,6 +13,10 @@ resume: null
 # null = runs/<env>-<policy>-<algo>-<date>-<time>.
 run_dir: null
 
+# XLA's persistent compilation cache: a rerun with the same shapes (another seed, a resume, the
+# same study) loads its compiled programs instead of compiling them again. null turns it off.
+compile_cache: "${oc.env:JAX_COMPILATION_CACHE_DIR,'~/.cache/mjx_graphrl/jax'}"
+
 # Multi-host PPO (jax.distributed): start train.py once per host with the same overrides plus
 # distributed.enabled=true and a run_dir all hosts share; the env batch is sharded over every
 # device of every host. Leave the three below null where JAX detects the cluster (SLURM, Open MPI,

@@ -9,5 +9,8 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # scans), which this roughly halves on 2 CPU cores. Subprocesses inherit it through os.environ.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ.setdefault("XLA_FLAGS", FAST_COMPILE)
+# No persistent compilation cache (train.py's default): each test compiles as a fresh run would;
+# test_cli checks the cache itself with an explicit compile_cache=<dir>.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", "")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

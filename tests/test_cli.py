@@ -18,9 +18,10 @@ def train(*args, timeout=300):
 
 
 def test_default_run_writes_the_run_directory(tmp_path):
-  run_dir = tmp_path / "run"
-  result = train(*TINY, f"run_dir={run_dir}")
+  run_dir, cache = tmp_path / "run", tmp_path / "xla-cache"
+  result = train(*TINY, f"run_dir={run_dir}", f"compile_cache={cache}")
   assert result.returncode == 0, result.stderr[-3000:]
+  assert any(p.name.startswith("jit_") for p in cache.iterdir())  # the persistent compilation cache
   for name in ("config.yaml", "metrics.csv", "eval.md", "eval.csv", "consensus.png", "loss.png"):
     assert (run_dir / name).is_file(), name
   rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
