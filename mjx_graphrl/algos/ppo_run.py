@@ -93,7 +93,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})
   with StopRequest() as stop, ThreadPoolExecutor(max_workers=1 + len(sizes)) as pool:
     chunk_exe = {n: compile_ahead(pool, chunk, state, n) for n in sizes}
-    eval_exe = compile_ahead(pool, evaluate, state, eval_keys)
+    eval_exe = compile_ahead(pool, evaluate, state, eval_keys) if bounds else None  # None: resumed a finished run
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
