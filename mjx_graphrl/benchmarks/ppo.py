@@ -71,11 +71,19 @@ def raw_steps_per_s(env, num_envs: int, steps: int = 20) -> float:
   return num_envs * steps / timing["per_call_s"]
 
 
-def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_evals: int,
+def brax_steady_sps(progress: list[dict], warmup_epochs: int) -> float:
+  """Mean of Brax's own `training/sps` (training only, evaluations excluded, as ours) over its training
+  epochs after the first `warmup_epochs`, as `train_timed` leaves out its first chunks. `progress`:
+  the metrics dicts Brax passed to progress_fn, in order; the first (the evaluation before any
+  training) has no `training/sps`, and the first epoch's includes Brax's compile."""
+  sps = [float(m["training/sps"]) for m in progress if "training/sps" in m][warmup_epochs:]
+  return sum(sps) / len(sps) if sps else float("nan")
+
+
+def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epochs: int,
                   hidden: tuple[int, ...]) -> dict:
   """Brax's PPO trainer on its ant with the same settings and the same networks as ours (policy and
-  value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: the mean of Brax's
-  own training/sps (training only, evaluations excluded, as ours) after `warmup_evals` evaluations;
+  value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: see `brax_steady_sps`;
   wall with compile."""
   import functools
 
@@ -97,8 +105,7 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_eval
     deterministic_eval=True,
     progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), dict(m))))
   wall = time.perf_counter() - t0
-  sps = [float(m["training/sps"]) for _, _, m in stamps[warmup_evals:] if "training/sps" in m]
-  return {"wall_s": wall, "steady_steps_per_s": sum(sps) / len(sps) if sps else float("nan"),
+  return {"wall_s": wall, "steady_steps_per_s": brax_steady_sps([m for _, _, m in stamps], warmup_epochs),
           "reward": float(stamps[-1][2]["eval/episode_reward"]), "env_steps": int(stamps[-1][0]),
           "first_eval_s": stamps[0][1] - t0}
 
