@@ -15,6 +15,7 @@ after compilation far slower); wall times include everything, compile too.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -45,11 +46,15 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
   with ThreadPoolExecutor(2) as pool:  # as train.py: the evaluation compiles while training runs
     chunk_exe = compile_ahead(pool, chunk, state)
     eval_exe = compile_ahead(pool, jax.jit(jax.vmap(fns.evaluate)), state, keys)
-    for _ in range(config.num_updates // per_chunk):
+    n = config.num_updates // per_chunk
+    for i in range(n):
       t = time.perf_counter()
       state, metrics = chunk_exe.result()(state)
       jax.block_until_ready(metrics)
       times.append(time.perf_counter() - t)
+      # a progress line per chunk, so a run cut off by a device time limit still shows its rate
+      print(f"  chunk {i + 1}/{n}: {times[-1]:.2f} s (at {time.perf_counter() - t0:.1f} s)", file=sys.stderr,
+            flush=True)
     ev = jax.device_get(eval_exe.result()(state, keys))
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
@@ -147,6 +152,7 @@ def main(argv: list[str]) -> int:
   if "policies" in args.parts:
     env = make_env("legged18")
     raw = raw_steps_per_s(env, n_env)
+    print(f"legged18 raw stepping: {raw:.3e} env-steps/s", file=sys.stderr, flush=True)
     base = None
     # gcn last: on a short device lease, the targets' pair (mlp, recgcn) comes first.
     runs = [("mlp", "float32")] + [("recgcn", p) for p in args.recgcn_precisions] + [("gcn", "float32")]
@@ -154,6 +160,7 @@ def main(argv: list[str]) -> int:
       cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
                       num_minibatches=32, update_epochs=4, reward_scaling=10.0)
       policy = make_policy(name, env, precision=precision)
+      print(f"legged18 {name} ({precision}):", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
       base = base or r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env, **r,
