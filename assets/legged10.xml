@@ -13,7 +13,8 @@
     <geom name="floor" type="plane" size="0 0 0.05" conaffinity="1" rgba="0.8 0.9 0.8 1"/>
     <body name="seg0" pos="0 0 0.45">
       <freejoint name="root"/>
-      <geom name="seg0_geom" type="sphere" size="0.15"/>
+      <geom name="seg0_geom" type="sphere" pos="0 0 0" size="0.15"/>
+      <site name="seg0" pos="0 0 0"/>
       <body name="leg0_j0_body" pos="0 0.15 0">
         <joint name="leg0_j0" axis="0 0 1" range="-30 30"/>
         <geom name="leg0_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
@@ -32,88 +33,84 @@
           <geom name="foot1" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
       </body>
-      <body name="seg1" pos="-0.4 0 0">
-        <geom name="seg1_geom" type="sphere" size="0.15"/>
-        <body name="leg2_j0_body" pos="0 0.15 0">
-          <joint name="leg2_j0" axis="0 0 1" range="-30 30"/>
-          <geom name="leg2_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-          <body name="leg2_j1_body" pos="0 0.25 0">
-            <joint name="leg2_j1" axis="-1 0 0" range="-30 30"/>
-            <geom name="leg2_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-            <geom name="foot2" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-          </body>
+      <geom name="seg1_geom" type="sphere" pos="-0.4 0 0" size="0.15"/>
+      <site name="seg1" pos="-0.4 0 0"/>
+      <body name="leg2_j0_body" pos="-0.4 0.15 0">
+        <joint name="leg2_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg2_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg2_j1_body" pos="0 0.25 0">
+          <joint name="leg2_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg2_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot2" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
         </body>
-        <body name="leg3_j0_body" pos="0 -0.15 0">
-          <joint name="leg3_j0" axis="0 0 -1" range="-30 30"/>
-          <geom name="leg3_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-          <body name="leg3_j1_body" pos="0 -0.25 0">
-            <joint name="leg3_j1" axis="1 0 0" range="-30 30"/>
-            <geom name="leg3_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-            <geom name="foot3" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-          </body>
+      </body>
+      <body name="leg3_j0_body" pos="-0.4 -0.15 0">
+        <joint name="leg3_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg3_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg3_j1_body" pos="0 -0.25 0">
+          <joint name="leg3_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg3_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot3" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
-        <body name="seg2" pos="-0.4 0 0">
-          <geom name="seg2_geom" type="sphere" size="0.15"/>
-          <body name="leg4_j0_body" pos="0 0.15 0">
-            <joint name="leg4_j0" axis="0 0 1" range="-30 30"/>
-            <geom name="leg4_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-            <body name="leg4_j1_body" pos="0 0.25 0">
-              <joint name="leg4_j1" axis="-1 0 0" range="-30 30"/>
-              <geom name="leg4_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-              <geom name="foot4" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-            </body>
-          </body>
-          <body name="leg5_j0_body" pos="0 -0.15 0">
-            <joint name="leg5_j0" axis="0 0 -1" range="-30 30"/>
-            <geom name="leg5_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-            <body name="leg5_j1_body" pos="0 -0.25 0">
-              <joint name="leg5_j1" axis="1 0 0" range="-30 30"/>
-              <geom name="leg5_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-              <geom name="foot5" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-            </body>
-          </body>
-          <body name="seg3" pos="-0.4 0 0">
-            <geom name="seg3_geom" type="sphere" size="0.15"/>
-            <body name="leg6_j0_body" pos="0 0.15 0">
-              <joint name="leg6_j0" axis="0 0 1" range="-30 30"/>
-              <geom name="leg6_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-              <body name="leg6_j1_body" pos="0 0.25 0">
-                <joint name="leg6_j1" axis="-1 0 0" range="-30 30"/>
-                <geom name="leg6_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                <geom name="foot6" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-              </body>
-            </body>
-            <body name="leg7_j0_body" pos="0 -0.15 0">
-              <joint name="leg7_j0" axis="0 0 -1" range="-30 30"/>
-              <geom name="leg7_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-              <body name="leg7_j1_body" pos="0 -0.25 0">
-                <joint name="leg7_j1" axis="1 0 0" range="-30 30"/>
-                <geom name="leg7_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                <geom name="foot7" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-              </body>
-            </body>
-            <body name="seg4" pos="-0.4 0 0">
-              <geom name="seg4_geom" type="sphere" size="0.15"/>
-              <body name="leg8_j0_body" pos="0 0.15 0">
-                <joint name="leg8_j0" axis="0 0 1" range="-30 30"/>
-                <geom name="leg8_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                <body name="leg8_j1_body" pos="0 0.25 0">
-                  <joint name="leg8_j1" axis="-1 0 0" range="-30 30"/>
-                  <geom name="leg8_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                  <geom name="foot8" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                </body>
-              </body>
-              <body name="leg9_j0_body" pos="0 -0.15 0">
-                <joint name="leg9_j0" axis="0 0 -1" range="-30 30"/>
-                <geom name="leg9_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                <body name="leg9_j1_body" pos="0 -0.25 0">
-                  <joint name="leg9_j1" axis="1 0 0" range="-30 30"/>
-                  <geom name="leg9_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                  <geom name="foot9" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                </body>
-              </body>
-            </body>
-          </body>
+      </body>
+      <geom name="seg2_geom" type="sphere" pos="-0.8 0 0" size="0.15"/>
+      <site name="seg2" pos="-0.8 0 0"/>
+      <body name="leg4_j0_body" pos="-0.8 0.15 0">
+        <joint name="leg4_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg4_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg4_j1_body" pos="0 0.25 0">
+          <joint name="leg4_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg4_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot4" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg5_j0_body" pos="-0.8 -0.15 0">
+        <joint name="leg5_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg5_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg5_j1_body" pos="0 -0.25 0">
+          <joint name="leg5_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg5_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot5" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg3_geom" type="sphere" pos="-1.2 0 0" size="0.15"/>
+      <site name="seg3" pos="-1.2 0 0"/>
+      <body name="leg6_j0_body" pos="-1.2 0.15 0">
+        <joint name="leg6_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg6_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg6_j1_body" pos="0 0.25 0">
+          <joint name="leg6_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg6_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot6" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg7_j0_body" pos="-1.2 -0.15 0">
+        <joint name="leg7_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg7_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg7_j1_body" pos="0 -0.25 0">
+          <joint name="leg7_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg7_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot7" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg4_geom" type="sphere" pos="-1.6 0 0" size="0.15"/>
+      <site name="seg4" pos="-1.6 0 0"/>
+      <body name="leg8_j0_body" pos="-1.6 0.15 0">
+        <joint name="leg8_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg8_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg8_j1_body" pos="0 0.25 0">
+          <joint name="leg8_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg8_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot8" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg9_j0_body" pos="-1.6 -0.15 0">
+        <joint name="leg9_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg9_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg9_j1_body" pos="0 -0.25 0">
+          <joint name="leg9_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg9_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot9" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
       </body>
     </body>

@@ -13,7 +13,8 @@
     <geom name="floor" type="plane" size="0 0 0.05" conaffinity="1" rgba="0.8 0.9 0.8 1"/>
     <body name="seg0" pos="0 0 0.45">
       <freejoint name="root"/>
-      <geom name="seg0_geom" type="sphere" size="0.15"/>
+      <geom name="seg0_geom" type="sphere" pos="0 0 0" size="0.15"/>
+      <site name="seg0" pos="0 0 0"/>
       <body name="leg0_j0_body" pos="0 0.15 0">
         <joint name="leg0_j0" axis="0 0 1" range="-30 30"/>
         <geom name="leg0_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
@@ -32,172 +33,164 @@
           <geom name="foot1" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
       </body>
-      <body name="seg1" pos="-0.4 0 0">
-        <geom name="seg1_geom" type="sphere" size="0.15"/>
-        <body name="leg2_j0_body" pos="0 0.15 0">
-          <joint name="leg2_j0" axis="0 0 1" range="-30 30"/>
-          <geom name="leg2_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-          <body name="leg2_j1_body" pos="0 0.25 0">
-            <joint name="leg2_j1" axis="-1 0 0" range="-30 30"/>
-            <geom name="leg2_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-            <geom name="foot2" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-          </body>
+      <geom name="seg1_geom" type="sphere" pos="-0.4 0 0" size="0.15"/>
+      <site name="seg1" pos="-0.4 0 0"/>
+      <body name="leg2_j0_body" pos="-0.4 0.15 0">
+        <joint name="leg2_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg2_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg2_j1_body" pos="0 0.25 0">
+          <joint name="leg2_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg2_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot2" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
         </body>
-        <body name="leg3_j0_body" pos="0 -0.15 0">
-          <joint name="leg3_j0" axis="0 0 -1" range="-30 30"/>
-          <geom name="leg3_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-          <body name="leg3_j1_body" pos="0 -0.25 0">
-            <joint name="leg3_j1" axis="1 0 0" range="-30 30"/>
-            <geom name="leg3_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-            <geom name="foot3" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-          </body>
+      </body>
+      <body name="leg3_j0_body" pos="-0.4 -0.15 0">
+        <joint name="leg3_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg3_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg3_j1_body" pos="0 -0.25 0">
+          <joint name="leg3_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg3_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot3" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
-        <body name="seg2" pos="-0.4 0 0">
-          <geom name="seg2_geom" type="sphere" size="0.15"/>
-          <body name="leg4_j0_body" pos="0 0.15 0">
-            <joint name="leg4_j0" axis="0 0 1" range="-30 30"/>
-            <geom name="leg4_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-            <body name="leg4_j1_body" pos="0 0.25 0">
-              <joint name="leg4_j1" axis="-1 0 0" range="-30 30"/>
-              <geom name="leg4_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-              <geom name="foot4" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-            </body>
-          </body>
-          <body name="leg5_j0_body" pos="0 -0.15 0">
-            <joint name="leg5_j0" axis="0 0 -1" range="-30 30"/>
-            <geom name="leg5_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-            <body name="leg5_j1_body" pos="0 -0.25 0">
-              <joint name="leg5_j1" axis="1 0 0" range="-30 30"/>
-              <geom name="leg5_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-              <geom name="foot5" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-            </body>
-          </body>
-          <body name="seg3" pos="-0.4 0 0">
-            <geom name="seg3_geom" type="sphere" size="0.15"/>
-            <body name="leg6_j0_body" pos="0 0.15 0">
-              <joint name="leg6_j0" axis="0 0 1" range="-30 30"/>
-              <geom name="leg6_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-              <body name="leg6_j1_body" pos="0 0.25 0">
-                <joint name="leg6_j1" axis="-1 0 0" range="-30 30"/>
-                <geom name="leg6_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                <geom name="foot6" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-              </body>
-            </body>
-            <body name="leg7_j0_body" pos="0 -0.15 0">
-              <joint name="leg7_j0" axis="0 0 -1" range="-30 30"/>
-              <geom name="leg7_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-              <body name="leg7_j1_body" pos="0 -0.25 0">
-                <joint name="leg7_j1" axis="1 0 0" range="-30 30"/>
-                <geom name="leg7_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                <geom name="foot7" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-              </body>
-            </body>
-            <body name="seg4" pos="-0.4 0 0">
-              <geom name="seg4_geom" type="sphere" size="0.15"/>
-              <body name="leg8_j0_body" pos="0 0.15 0">
-                <joint name="leg8_j0" axis="0 0 1" range="-30 30"/>
-                <geom name="leg8_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                <body name="leg8_j1_body" pos="0 0.25 0">
-                  <joint name="leg8_j1" axis="-1 0 0" range="-30 30"/>
-                  <geom name="leg8_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                  <geom name="foot8" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                </body>
-              </body>
-              <body name="leg9_j0_body" pos="0 -0.15 0">
-                <joint name="leg9_j0" axis="0 0 -1" range="-30 30"/>
-                <geom name="leg9_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                <body name="leg9_j1_body" pos="0 -0.25 0">
-                  <joint name="leg9_j1" axis="1 0 0" range="-30 30"/>
-                  <geom name="leg9_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                  <geom name="foot9" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                </body>
-              </body>
-              <body name="seg5" pos="-0.4 0 0">
-                <geom name="seg5_geom" type="sphere" size="0.15"/>
-                <body name="leg10_j0_body" pos="0 0.15 0">
-                  <joint name="leg10_j0" axis="0 0 1" range="-30 30"/>
-                  <geom name="leg10_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                  <body name="leg10_j1_body" pos="0 0.25 0">
-                    <joint name="leg10_j1" axis="-1 0 0" range="-30 30"/>
-                    <geom name="leg10_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                    <geom name="foot10" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                  </body>
-                </body>
-                <body name="leg11_j0_body" pos="0 -0.15 0">
-                  <joint name="leg11_j0" axis="0 0 -1" range="-30 30"/>
-                  <geom name="leg11_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                  <body name="leg11_j1_body" pos="0 -0.25 0">
-                    <joint name="leg11_j1" axis="1 0 0" range="-30 30"/>
-                    <geom name="leg11_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                    <geom name="foot11" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                  </body>
-                </body>
-                <body name="seg6" pos="-0.4 0 0">
-                  <geom name="seg6_geom" type="sphere" size="0.15"/>
-                  <body name="leg12_j0_body" pos="0 0.15 0">
-                    <joint name="leg12_j0" axis="0 0 1" range="-30 30"/>
-                    <geom name="leg12_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                    <body name="leg12_j1_body" pos="0 0.25 0">
-                      <joint name="leg12_j1" axis="-1 0 0" range="-30 30"/>
-                      <geom name="leg12_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                      <geom name="foot12" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                    </body>
-                  </body>
-                  <body name="leg13_j0_body" pos="0 -0.15 0">
-                    <joint name="leg13_j0" axis="0 0 -1" range="-30 30"/>
-                    <geom name="leg13_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                    <body name="leg13_j1_body" pos="0 -0.25 0">
-                      <joint name="leg13_j1" axis="1 0 0" range="-30 30"/>
-                      <geom name="leg13_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                      <geom name="foot13" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                    </body>
-                  </body>
-                  <body name="seg7" pos="-0.4 0 0">
-                    <geom name="seg7_geom" type="sphere" size="0.15"/>
-                    <body name="leg14_j0_body" pos="0 0.15 0">
-                      <joint name="leg14_j0" axis="0 0 1" range="-30 30"/>
-                      <geom name="leg14_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                      <body name="leg14_j1_body" pos="0 0.25 0">
-                        <joint name="leg14_j1" axis="-1 0 0" range="-30 30"/>
-                        <geom name="leg14_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                        <geom name="foot14" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                      </body>
-                    </body>
-                    <body name="leg15_j0_body" pos="0 -0.15 0">
-                      <joint name="leg15_j0" axis="0 0 -1" range="-30 30"/>
-                      <geom name="leg15_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                      <body name="leg15_j1_body" pos="0 -0.25 0">
-                        <joint name="leg15_j1" axis="1 0 0" range="-30 30"/>
-                        <geom name="leg15_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                        <geom name="foot15" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                      </body>
-                    </body>
-                    <body name="seg8" pos="-0.4 0 0">
-                      <geom name="seg8_geom" type="sphere" size="0.15"/>
-                      <body name="leg16_j0_body" pos="0 0.15 0">
-                        <joint name="leg16_j0" axis="0 0 1" range="-30 30"/>
-                        <geom name="leg16_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
-                        <body name="leg16_j1_body" pos="0 0.25 0">
-                          <joint name="leg16_j1" axis="-1 0 0" range="-30 30"/>
-                          <geom name="leg16_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
-                          <geom name="foot16" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
-                        </body>
-                      </body>
-                      <body name="leg17_j0_body" pos="0 -0.15 0">
-                        <joint name="leg17_j0" axis="0 0 -1" range="-30 30"/>
-                        <geom name="leg17_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
-                        <body name="leg17_j1_body" pos="0 -0.25 0">
-                          <joint name="leg17_j1" axis="1 0 0" range="-30 30"/>
-                          <geom name="leg17_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
-                          <geom name="foot17" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
-                        </body>
-                      </body>
-                    </body>
-                  </body>
-                </body>
-              </body>
-            </body>
-          </body>
+      </body>
+      <geom name="seg2_geom" type="sphere" pos="-0.8 0 0" size="0.15"/>
+      <site name="seg2" pos="-0.8 0 0"/>
+      <body name="leg4_j0_body" pos="-0.8 0.15 0">
+        <joint name="leg4_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg4_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg4_j1_body" pos="0 0.25 0">
+          <joint name="leg4_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg4_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot4" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg5_j0_body" pos="-0.8 -0.15 0">
+        <joint name="leg5_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg5_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg5_j1_body" pos="0 -0.25 0">
+          <joint name="leg5_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg5_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot5" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg3_geom" type="sphere" pos="-1.2 0 0" size="0.15"/>
+      <site name="seg3" pos="-1.2 0 0"/>
+      <body name="leg6_j0_body" pos="-1.2 0.15 0">
+        <joint name="leg6_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg6_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg6_j1_body" pos="0 0.25 0">
+          <joint name="leg6_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg6_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot6" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg7_j0_body" pos="-1.2 -0.15 0">
+        <joint name="leg7_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg7_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg7_j1_body" pos="0 -0.25 0">
+          <joint name="leg7_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg7_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot7" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg4_geom" type="sphere" pos="-1.6 0 0" size="0.15"/>
+      <site name="seg4" pos="-1.6 0 0"/>
+      <body name="leg8_j0_body" pos="-1.6 0.15 0">
+        <joint name="leg8_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg8_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg8_j1_body" pos="0 0.25 0">
+          <joint name="leg8_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg8_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot8" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg9_j0_body" pos="-1.6 -0.15 0">
+        <joint name="leg9_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg9_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg9_j1_body" pos="0 -0.25 0">
+          <joint name="leg9_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg9_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot9" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg5_geom" type="sphere" pos="-2 0 0" size="0.15"/>
+      <site name="seg5" pos="-2 0 0"/>
+      <body name="leg10_j0_body" pos="-2 0.15 0">
+        <joint name="leg10_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg10_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg10_j1_body" pos="0 0.25 0">
+          <joint name="leg10_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg10_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot10" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg11_j0_body" pos="-2 -0.15 0">
+        <joint name="leg11_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg11_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg11_j1_body" pos="0 -0.25 0">
+          <joint name="leg11_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg11_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot11" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg6_geom" type="sphere" pos="-2.4 0 0" size="0.15"/>
+      <site name="seg6" pos="-2.4 0 0"/>
+      <body name="leg12_j0_body" pos="-2.4 0.15 0">
+        <joint name="leg12_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg12_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg12_j1_body" pos="0 0.25 0">
+          <joint name="leg12_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg12_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot12" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg13_j0_body" pos="-2.4 -0.15 0">
+        <joint name="leg13_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg13_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg13_j1_body" pos="0 -0.25 0">
+          <joint name="leg13_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg13_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot13" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg7_geom" type="sphere" pos="-2.8 0 0" size="0.15"/>
+      <site name="seg7" pos="-2.8 0 0"/>
+      <body name="leg14_j0_body" pos="-2.8 0.15 0">
+        <joint name="leg14_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg14_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg14_j1_body" pos="0 0.25 0">
+          <joint name="leg14_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg14_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot14" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg15_j0_body" pos="-2.8 -0.15 0">
+        <joint name="leg15_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg15_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg15_j1_body" pos="0 -0.25 0">
+          <joint name="leg15_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg15_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot15" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <geom name="seg8_geom" type="sphere" pos="-3.2 0 0" size="0.15"/>
+      <site name="seg8" pos="-3.2 0 0"/>
+      <body name="leg16_j0_body" pos="-3.2 0.15 0">
+        <joint name="leg16_j0" axis="0 0 1" range="-30 30"/>
+        <geom name="leg16_j0_geom" type="capsule" fromto="0 0 0 0 0.25 0" size="0.05"/>
+        <body name="leg16_j1_body" pos="0 0.25 0">
+          <joint name="leg16_j1" axis="-1 0 0" range="-30 30"/>
+          <geom name="leg16_j1_geom" type="capsule" fromto="0 0 0 0 0.15 -0.35" size="0.05"/>
+          <geom name="foot16" type="sphere" pos="0 0.15 -0.35" size="0.05" contype="1"/>
+        </body>
+      </body>
+      <body name="leg17_j0_body" pos="-3.2 -0.15 0">
+        <joint name="leg17_j0" axis="0 0 -1" range="-30 30"/>
+        <geom name="leg17_j0_geom" type="capsule" fromto="0 0 0 0 -0.25 0" size="0.05"/>
+        <body name="leg17_j1_body" pos="0 -0.25 0">
+          <joint name="leg17_j1" axis="1 0 0" range="-30 30"/>
+          <geom name="leg17_j1_geom" type="capsule" fromto="0 0 0 0 -0.15 -0.35" size="0.05"/>
+          <geom name="foot17" type="sphere" pos="0 -0.15 -0.35" size="0.05" contype="1"/>
         </body>
       </body>
     </body>

@@ -249,7 +249,8 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
   segments = env.spec.num_segments
   camera = mujoco.MjvCamera()
   camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-  camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"seg{segments // 2}")
+  # The head body is the root of the whole creature: tracking it follows the creature's centre of mass.
+  camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "seg0")
   camera.distance = 1.6 + 0.45 * segments
   camera.azimuth, camera.elevation = 120.0, -20.0
   data = mujoco.MjData(model)

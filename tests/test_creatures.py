@@ -128,3 +128,37 @@ def test_bad_spec_and_unknown_env():
     make_env("legged7")
   with pytest.raises(ConfigError):
     LeggedConfig(joints_per_leg=-1)
+
+
+def _body_tree_graph(m: mujoco.MjModel, spec: CreatureSpec) -> set[tuple[int, int]]:
+  """Graph edges read off the MJCF body tree: a segment body is its segment's node, a leg body its hinge's."""
+  node = {int(m.site_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"seg{i}")]): i
+          for i in range(spec.num_segments)}
+  for n in range(spec.num_legs * spec.joints_per_leg):
+    leg, k = divmod(n, spec.joints_per_leg)
+    joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"leg{leg}_j{k}")
+    node[int(m.jnt_bodyid[joint])] = spec.num_segments + n
+  return {(node[int(m.body_parentid[b])], n) for b, n in node.items() if m.body_parentid[b] != 0}
+
+
+def test_graph_is_the_body_tree_of_the_jointed_torso_and_the_rigid_torso_is_one_body():
+  from mjx_graphrl.envs.legged import kinematic_graph
+
+  jointed = CreatureSpec(num_legs=10, joints_per_leg=3, torso_joints=True)
+  rigid = CreatureSpec(num_legs=10, joints_per_leg=3)
+  m_j = mujoco.MjModel.from_xml_string(creature_xml(jointed))
+  m_r = mujoco.MjModel.from_xml_string(creature_xml(rigid))
+  parents, children = kinematic_graph(jointed)
+  assert _body_tree_graph(m_j, jointed) == set(zip(parents.tolist(), children.tolist()))
+  # The rigid torso is one body: the tree is 1 + joints_per_leg deep, whatever the leg count.
+  depth = np.zeros(m_r.nbody, int)
+  for b in range(1, m_r.nbody):
+    depth[b] = depth[m_r.body_parentid[b]] + 1
+  assert depth.max() == 1 + rigid.joints_per_leg and m_r.nbody == 2 + rigid.num_legs * rigid.joints_per_leg
+  # ... yet the same creature: at zero torso angles every geom sits where the jointed one's does, and
+  # it weighs the same.
+  d_j, d_r = mujoco.MjData(m_j), mujoco.MjData(m_r)
+  mujoco.mj_forward(m_j, d_j), mujoco.mj_forward(m_r, d_r)
+  names = [mujoco.mj_id2name(m_r, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m_r.ngeom)]
+  np.testing.assert_allclose(d_r.geom_xpos, [d_j.geom(n).xpos for n in names], atol=1e-12)
+  np.testing.assert_allclose(m_r.body_subtreemass[1], m_j.body_subtreemass[1], rtol=1e-12)

@@ -1,10 +1,14 @@
 """Procedural MJCF for centipede-like creatures: a chain of torso segments, each carrying a pair of legs.
 
-Segment 0 (the head, body `seg0`) carries the free joint; segment i + 1 is a child of segment i placed
-`segment_spacing` behind it (-x), so the creature faces +x. Every leg is a chain of `joints_per_leg`
-hinges: joint 0 is the hip (yaw, about z), the others pitch the leg up/down (about x). Axes are
-mirrored on the right side, so a positive control means the same motion on both sides (hip: swing
-backward; pitch: push the foot down). A small sphere at each leg's tip is its foot.
+Segment i sits `segment_spacing` * i behind the head (-x), so the creature faces +x; a site `seg{i}`
+marks each segment's centre. A rigid torso (no `torso_joints`) is one body, `seg0`, holding every
+segment's sphere and every leg: welding bodies together changes nothing physical, and MJX walks the
+body tree level by level, so a chain of S bodies would cost S - 1 more levels per pass (legged18:
+11 levels instead of 3). With `torso_joints`, segment i + 1 is a body of its own, a child of segment
+i through a yaw hinge. Every leg is a chain of `joints_per_leg` hinges: joint 0 is the hip (yaw,
+about z), the others pitch the leg up/down (about x). Axes are mirrored on the right side, so a
+positive control means the same motion on both sides (hip: swing backward; pitch: push the foot
+down). A small sphere at each leg's tip is its foot.
 
 Physics is chosen for MJX speed, as Brax's ant does: the only collision pairs are feet (and, with
 `torso_contacts`, torso spheres) against the floor, set through contype/conaffinity; Newton with one
@@ -143,8 +147,9 @@ def creature_xml(spec: CreatureSpec) -> str:
   ]
   actuated: list[str] = []
 
-  def leg(depth: int, leg_id: int, side: int, r: float) -> list[str]:
-    lines, pad, pos = [], depth, (0.0, side * r, 0.0)
+  def leg(depth: int, leg_id: int, side: int, x: float) -> list[str]:
+    """A leg hanging from the body open at `depth`, its hip at (x, side * segment_radius, 0) there."""
+    lines, pad, pos = [], depth, (x, side * spec.segment_radius, 0.0)
     links = spec.leg_links(side)
     for k, link in enumerate(links):
       name = leg_joint_name(leg_id, k)
@@ -165,22 +170,32 @@ def creature_xml(spec: CreatureSpec) -> str:
       lines.append(f'{ind * p}</body>')
     return lines
 
-  torso_contype = ' contype="1"' if spec.torso_contacts else ""
-  depth = 2
-  for i in range(spec.num_segments):
-    pos = _v(0, 0, spec.spawn_height) if i == 0 else _v(-spec.segment_spacing, 0, 0)
-    out.append(f'{ind * depth}<body name="seg{i}" pos="{pos}">')
-    if i == 0:
-      out.append(f'{ind * (depth + 1)}<freejoint name="root"/>')
-    elif spec.torso_joints:
+  def segment(depth: int, i: int, x: float) -> list[str]:
+    """Segment i's sphere, site and two legs, at (x, 0, 0) in the body open at `depth`."""
+    torso_contype = ' contype="1"' if spec.torso_contacts else ""
+    lines = [f'{ind * depth}<geom name="seg{i}_geom" type="sphere" pos="{_v(x, 0, 0)}" '
+             f'size="{_f(spec.segment_radius)}"{torso_contype}/>',
+             f'{ind * depth}<site name="seg{i}" pos="{_v(x, 0, 0)}"/>']
+    for side_index, side in enumerate((1, -1)):
+      lines += leg(depth, 2 * i + side_index, side, x)
+    return lines
+
+  out.append(f'{ind * 2}<body name="seg0" pos="{_v(0, 0, spec.spawn_height)}">')
+  out.append(f'{ind * 3}<freejoint name="root"/>')
+  if not spec.torso_joints:  # one rigid body: every segment at its offset
+    for i in range(spec.num_segments):
+      out += segment(3, i, -i * spec.segment_spacing)
+    depth = 3
+  else:  # a chain of bodies, each hinged to the one in front
+    out += segment(3, 0, 0.0)
+    for i in range(1, spec.num_segments):
+      depth = 2 + i
+      out.append(f'{ind * depth}<body name="seg{i}" pos="{_v(-spec.segment_spacing, 0, 0)}">')
       out.append(f'{ind * (depth + 1)}<joint name="torso{i}" axis="0 0 1" '
                  f'range="{_v(-spec.torso_joint_range, spec.torso_joint_range)}" '
                  f'stiffness="{_f(spec.torso_stiffness)}"/>')
-    out.append(f'{ind * (depth + 1)}<geom name="seg{i}_geom" type="sphere" '
-               f'size="{_f(spec.segment_radius)}"{torso_contype}/>')
-    for side_index, side in enumerate((1, -1)):
-      out += leg(depth + 1, 2 * i + side_index, side, spec.segment_radius)
-    depth += 1
+      out += segment(depth + 1, i, 0.0)
+    depth = 2 + spec.num_segments
   for d in range(depth - 1, 1, -1):
     out.append(f'{ind * d}</body>')
   out.append(f'{ind}</worldbody>')

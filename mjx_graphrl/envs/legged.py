@@ -6,7 +6,7 @@ One env is unbatched: `jax.vmap` its `reset`/`step`. `State.pipeline_state` is t
 Graph: one node per torso segment and one per leg joint, N = S + num_legs * J, in this order:
   nodes 0..S-1        torso segments, head first
   nodes S..N-1        leg joints in actuator order (leg 0 joints 0..J-1, leg 1, ...)
-Edges follow the MJCF kinematic tree, both directions: segment i - segment i + 1, segment - hip of each
+Edges follow the kinematic tree, both directions: segment i - segment i + 1, segment - hip of each
 of its legs, joint k - joint k + 1 of a leg; so E = 2 (N - 1). Every node has the same features
 (F = NODE_FEATURES), zero where a feature does not belong to its kind, so one graph policy runs on
 any leg count:
@@ -124,26 +124,20 @@ class LeggedConfig:
                         ls_iterations=self.ls_iterations)
 
 
-def kinematic_graph(m: mujoco.MjModel, num_segments: int, leg_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-  """Undirected tree edges (parent node, child node) [N - 1] from the MJCF body tree.
+def kinematic_graph(spec: CreatureSpec) -> tuple[np.ndarray, np.ndarray]:
+  """Undirected tree edges (parent node, child node) [N - 1] of the creature's kinematic tree.
 
-  Nodes are the segment bodies `seg{i}` (0..S-1) then `leg_joints` (joint ids, S..N-1). A body's
-  node is its segment or its (single) leg hinge; a node's parent is the node of its parent body.
-  """
-  body_node = {}
-  for i in range(num_segments):
-    body_node[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"seg{i}")] = i
-  for n, j in enumerate(leg_joints):
-    body_node[int(m.jnt_bodyid[j])] = num_segments + n
-  parents, children = [], []
-  for body, node in sorted(body_node.items()):
-    parent = int(m.body_parentid[body])
-    if parent == 0:
-      continue  # the head hangs from the world
-    assert parent in body_node, f"body {body} has a parent {parent} that is no node"
-    parents.append(body_node[parent])
-    children.append(node)
-  return np.asarray(parents, np.int32), np.asarray(children, np.int32)
+  Segment i - 1 is the parent of segment i, segment s of the hips of legs 2s and 2s + 1, and joint k
+  of a leg of its joint k + 1. This is the MJCF body tree where every segment is a body of its own
+  (`torso_joints`); a rigid torso is one MJCF body, but keeps its segment chain here."""
+  S, J = spec.num_segments, spec.joints_per_leg
+  hips = S + J * np.arange(spec.num_legs)
+  parents = [np.arange(S - 1), np.arange(spec.num_legs) // 2]
+  children = [np.arange(1, S), hips]
+  for k in range(1, J):
+    parents.append(hips + k - 1)
+    children.append(hips + k)
+  return np.concatenate(parents).astype(np.int32), np.concatenate(children).astype(np.int32)
 
 
 class LeggedEnv(Env):
@@ -163,9 +157,10 @@ class LeggedEnv(Env):
                            for leg in range(L) for k in range(J)])
     self._leg_qpos = m.jnt_qposadr[leg_joints]
     self._leg_dof = m.jnt_dofadr[leg_joints]
-    self._seg_bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"seg{i}") for i in range(S)])
-    torso_joint = np.array([m.body_jntadr[b] if i > 0 and m.body_jntnum[b] > 0 else -1
-                            for i, b in enumerate(self._seg_bodies)])
+    # Segment i is the site seg{i}, on body seg{i} (torso_joints) or on the one torso body seg0.
+    self._seg_sites = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"seg{i}") for i in range(S)])
+    self._seg_bodies = m.site_bodyid[self._seg_sites]
+    torso_joint = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"torso{i}") for i in range(S)])
     self._torso_has_joint = (torso_joint >= 0).astype(np.float32)
     self._torso_qpos = np.where(torso_joint >= 0, m.jnt_qposadr[np.maximum(torso_joint, 0)], 0)
     self._torso_dof = np.where(torso_joint >= 0, m.jnt_dofadr[np.maximum(torso_joint, 0)], 0)
@@ -173,7 +168,7 @@ class LeggedEnv(Env):
 
     joint_to_node = {int(j): S + n for n, j in enumerate(leg_joints)}
     self._actuator_nodes = np.array([joint_to_node[int(j)] for j in m.actuator_trnid[:, 0]], np.int32)
-    parents, children = kinematic_graph(m, S, leg_joints)
+    parents, children = kinematic_graph(spec)
     senders = np.concatenate([parents, children])
     receivers = np.concatenate([children, parents])
     self._graph = jraph.GraphsTuple(
@@ -279,16 +274,17 @@ class LeggedEnv(Env):
 
   def _nodes(self, d: mjx.Data) -> jax.Array:
     """Node features [N, F] (layout in the module docstring)."""
-    b = self._seg_bodies
-    rot = d.xmat[b]                                             # [S, 3, 3] segment -> world
+    b, site = self._seg_bodies, self._seg_sites
+    rot = d.site_xmat[site]                                     # [S, 3, 3] segment -> world
+    pos = d.site_xpos[site]                                     # [S, 3] segment centres
     com = d.subtree_com[self.mj_model.body_rootid[b]]
-    ang, lin = d.cvel[b, :3], d.cvel[b, 3:]                     # about the subtree com, world frame
-    lin = lin + jnp.cross(ang, d.xpos[b] - com)                 # velocity of the segment origin
+    ang, lin = d.cvel[b, :3], d.cvel[b, 3:]                     # of its body, about the root's subtree com
+    lin = lin + jnp.cross(ang, pos - com)                       # velocity of the segment centre
     to_local = lambda v: jnp.einsum("sji,sj->si", rot, v)       # R^T v
     torso = jnp.concatenate([
       (d.qpos[self._torso_qpos] * self._torso_has_joint)[:, None],
       (d.qvel[self._torso_dof] * self._torso_has_joint)[:, None],
-      d.xpos[b, 2:3], rot[:, 2, :], to_local(lin), to_local(ang)], axis=-1)
+      pos[:, 2:3], rot[:, 2, :], to_local(lin), to_local(ang)], axis=-1)
     joints = jnp.concatenate([
       d.qpos[self._leg_qpos][:, None], d.qvel[self._leg_dof][:, None],
       jnp.zeros((self._leg_qpos.size, 10))], axis=-1)
