@@ -16,3 +16,19 @@ def test_brax_steady_rate_leaves_out_its_warm_up_epochs_not_its_first_evaluation
   assert brax_steady_sps(progress, 1) == 350.0 / 3
   assert brax_steady_sps(progress, 2) == 150.0
   assert math.isnan(brax_steady_sps(progress, 4))
+
+
+def test_train_timed_counts_every_step_and_orders_its_walls():
+  from probe_envs import CueProbe
+
+  from mjx_graphrl.algos.ppo import PPOConfig
+  from mjx_graphrl.benchmarks.ppo import train_timed
+  from mjx_graphrl.policies import make_policy
+
+  env = CueProbe()
+  cfg = PPOConfig(num_envs=16, unroll_length=4, num_unrolls=1, num_minibatches=2, update_epochs=1,
+                  total_timesteps=6 * 16 * 4, eval_envs=8)
+  r = train_timed(cfg, env, make_policy("mlp", env), chunks=3, warmup_chunks=1)
+  assert r["env_steps"] == 6 * cfg.steps_per_update  # 3 chunks of 2 updates, none dropped
+  assert 0 < r["compile_and_first_chunk_s"] <= r["train_wall_s"] <= r["wall_s"]
+  assert r["steady_steps_per_s"] > 0 and math.isfinite(r["reward"])

@@ -6,7 +6,8 @@ Parts (choose with --parts):
            lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each.
   policies legged18 with mlp, gcn and recgcn (one run per --recgcn-precisions): training env-steps/s
            and the ratio to raw stepping of the same env and batch; each run is seed 001's whole budget
-           (10M steps), timed with compile.
+           (10M steps), timed with compile (train wall: through the last chunk; wall: with the
+           final evaluation too).
   seeds    1 vs 16 vmapped seeds: aggregate env-steps/s.
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
 after compilation far slower); wall times include everything, compile too.
@@ -35,7 +36,8 @@ BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_m
 
 def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int, seed: int = 0) -> dict:
   """Run config.num_updates updates in `chunks` jitted chunks (vmapped over config.num_seeds).
-  Returns wall (with compile), steady env-steps/s after the warm-up chunks, and the final eval return."""
+  Returns the wall time with compile (`train_wall_s` through the last chunk, `wall_s` with the final
+  evaluation too), steady env-steps/s after the warm-up chunks, and the final eval return."""
   t0 = time.perf_counter()
   fns = make_train(config, env, policy)
   keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(config.num_seeds)])
@@ -55,11 +57,12 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
       # a progress line per chunk, so a run cut off by a device time limit still shows its rate
       print(f"  chunk {i + 1}/{n}: {times[-1]:.2f} s (at {time.perf_counter() - t0:.1f} s)", file=sys.stderr,
             flush=True)
+    train_wall = time.perf_counter() - t0
     ev = jax.device_get(eval_exe.result()(state, keys))
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
   steady = times[min(warmup_chunks, len(times) - 1):]
-  return {"wall_s": wall, "compile_and_first_chunk_s": times[0],
+  return {"wall_s": wall, "train_wall_s": train_wall, "compile_and_first_chunk_s": times[0],
           "steady_steps_per_s": steps * len(steady) / sum(steady),
           "env_steps": len(times) * per_chunk * config.steps_per_update,
           "reward": float(ev["eval_return"].mean())}
@@ -184,6 +187,6 @@ def main(argv: list[str]) -> int:
           ("steady_steps_per_s", "env-steps/s"), ("ours_steps_per_s", "ours steps/s"),
           ("brax_steps_per_s", "brax steps/s"), ("train_over_raw", "train/raw"), ("over_mlp", "vs mlp"),
           ("aggregate_over_one_seed", "vs 1 seed"), ("reward", "reward"), ("ours_reward", "ours reward"),
-          ("brax_reward", "brax reward"), ("wall_s", "wall s")]
+          ("brax_reward", "brax reward"), ("train_wall_s", "train wall s"), ("wall_s", "wall s")]
   print(format_table(rows, cols))
   return 0
