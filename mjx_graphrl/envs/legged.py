@@ -57,7 +57,8 @@ class LeggedConfig:
   joints_per_leg: int = 2
   """Hinges per leg: 1 hip only, 2 hip + knee, more = multi-joint legs."""
   torso_joints: bool = False
-  """Passive yaw hinges between torso segments (off: a rigid torso, fewer DoF, faster)."""
+  """Passive yaw hinges between torso segments (off: a rigid torso, one MJCF body: fewer DoF and a
+  shallower body tree, faster)."""
   torso_contacts: bool = False
   """Torso spheres collide with the floor too (off: feet only, as Brax's ant)."""
   gear: float = 30.0
