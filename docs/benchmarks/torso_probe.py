@@ -9,7 +9,7 @@ options) and for creatures whose rigid torso is laid out as
 each with the Newton or the CG solver. docs/benchmarks.md reports its numbers.
 
   python docs/benchmarks/torso_probe.py LEGS LAYOUTS SOLVERS   e.g.  6,18 chain,package newton,cg
-PROBE_N (envs, default 4096) and PROBE_WARM (warm-up calls, default 50) size it for a CPU.
+PROBE_N (envs, default 4096) and PROBE_WARM (least warm-up calls, default 50) size it for a CPU.
 """
 
 import dataclasses
@@ -17,7 +17,6 @@ import json
 import os
 import re
 import sys
-import time
 import xml.etree.ElementTree as ET
 
 import jax
@@ -26,6 +25,7 @@ import mujoco
 from brax import envs as brax_envs
 from mujoco import mjx
 
+from mjx_graphrl.benchmarks.common import time_steady
 from mjx_graphrl.envs.creatures import CreatureSpec, creature_xml
 
 N_ENVS, WARM = int(os.environ.get("PROBE_N", 4096)), int(os.environ.get("PROBE_WARM", 50))
@@ -65,9 +65,9 @@ def rewrite(xml: str, layout: str, spacing: float) -> str:
   return ET.tostring(root, encoding="unicode")
 
 
-def timed(m: mujoco.MjModel, n: int = N_ENVS, steps: int = 20, frames: int = 5, warm: int = WARM,
-          calls: int = 10) -> dict:
-  """Compile seconds and steady physics steps/s of `steps` env steps (x `frames`) per jitted call."""
+def timed(m: mujoco.MjModel, n: int = N_ENVS, steps: int = 20, frames: int = 5) -> dict:
+  """Compile seconds and steady physics steps/s of `steps` env steps (x `frames`) per jitted call,
+  warmed up and timed by the benchmarks' own `time_steady`."""
   mx = mjx.put_model(m)
   d = jax.vmap(lambda _: mjx.make_data(mx).replace(qpos=jnp.asarray(m.qpos0)))(jnp.arange(n))
   d = jax.jit(jax.vmap(lambda d: mjx.forward(mx, d)))(d)
@@ -80,17 +80,9 @@ def timed(m: mujoco.MjModel, n: int = N_ENVS, steps: int = 20, frames: int = 5, 
     return (d, key), None
 
   f = jax.jit(lambda c: jax.lax.scan(env_step, c, None, length=steps)[0])
-  t = time.perf_counter()
-  c = jax.block_until_ready(f((d, jax.random.PRNGKey(0))))
-  compile_s = time.perf_counter() - t
-  for _ in range(warm):
-    c = f(c)
-  jax.block_until_ready(c)
-  t = time.perf_counter()
-  for _ in range(calls):
-    c = f(c)
-  jax.block_until_ready(c)
-  return {"compile_s": compile_s, "steps_per_s": n * steps * calls / (time.perf_counter() - t)}
+  timing = time_steady(f, (d, jax.random.PRNGKey(0)), window=min(10, WARM), min_warmup_calls=WARM,
+                       max_warmup_calls=max(WARM, 150), timed_calls=10)
+  return {"compile_s": timing["compile_s"], "steps_per_s": n * steps / timing["per_call_s"]}
 
 
 def main(argv: list[str]) -> None:
