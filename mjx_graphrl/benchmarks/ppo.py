@@ -163,7 +163,7 @@ def main(argv: list[str]) -> int:
       cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
                       num_minibatches=32, update_epochs=4, reward_scaling=10.0)
       policy = make_policy(name, env, precision=precision)
-      print(f"legged18 {name} ({precision}):", file=sys.stderr, flush=True)
+      print(f"legged18 {name} ({policy.precision}):", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
       base = base or r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env, **r,
