@@ -185,19 +185,19 @@ def creature_xml(spec: CreatureSpec) -> str:
   if not spec.torso_joints:  # one rigid body: every segment at its offset
     for i in range(spec.num_segments):
       out += segment(3, i, -i * spec.segment_spacing)
-    depth = 3
+    torso_bodies = 1
   else:  # a chain of bodies, each hinged to the one in front
     out += segment(3, 0, 0.0)
     for i in range(1, spec.num_segments):
-      depth = 2 + i
-      out.append(f'{ind * depth}<body name="seg{i}" pos="{_v(-spec.segment_spacing, 0, 0)}">')
-      out.append(f'{ind * (depth + 1)}<joint name="torso{i}" axis="0 0 1" '
+      pad = 2 + i
+      out.append(f'{ind * pad}<body name="seg{i}" pos="{_v(-spec.segment_spacing, 0, 0)}">')
+      out.append(f'{ind * (pad + 1)}<joint name="torso{i}" axis="0 0 1" '
                  f'range="{_v(-spec.torso_joint_range, spec.torso_joint_range)}" '
                  f'stiffness="{_f(spec.torso_stiffness)}"/>')
-      out += segment(depth + 1, i, 0.0)
-    depth = 2 + spec.num_segments
-  for d in range(depth - 1, 1, -1):
-    out.append(f'{ind * d}</body>')
+      out += segment(pad + 1, i, 0.0)
+    torso_bodies = spec.num_segments
+  for pad in range(1 + torso_bodies, 1, -1):  # close the torso bodies, innermost first
+    out.append(f'{ind * pad}</body>')
   out.append(f'{ind}</worldbody>')
   out.append(f'{ind}<actuator>')
   out += [f'{ind * 2}<motor name="{name}" joint="{name}"/>' for name in actuated]
