@@ -32,3 +32,11 @@ def test_train_timed_counts_every_step_and_orders_its_walls():
   assert r["env_steps"] == 6 * cfg.steps_per_update  # 3 chunks of 2 updates, none dropped
   assert 0 < r["compile_and_first_chunk_s"] <= r["train_wall_s"] <= r["wall_s"]
   assert r["steady_steps_per_s"] > 0 and math.isfinite(r["reward"])
+
+
+def test_table_rounds_floats_and_dashes_missing_values():
+  from mjx_graphrl.benchmarks.common import format_table
+
+  rows = [{"policy": "recgcn", "rate": 123456.0, "over_mlp": None}, {"policy": "mlp", "rate": 0.51234}]
+  table = format_table(rows, [("policy", "policy"), ("rate", "steps/s"), ("over_mlp", "vs mlp")])
+  assert table.splitlines()[2:] == ["| recgcn | 1.235e+05 | - |", "| mlp | 0.512 | - |"]

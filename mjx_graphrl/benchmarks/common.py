@@ -79,8 +79,11 @@ def write_jsonl(rows: list[dict], path: str | Path | None) -> None:
 
 
 def format_table(rows: list[dict], columns: list[tuple[str, str]]) -> str:
-  """A markdown table of `rows` with (key, header) columns; floats get 3 significant digits."""
+  """A markdown table of `rows` with (key, header) columns; floats get 3 significant digits, missing
+  values a dash."""
   def fmt(v):
+    if v is None:
+      return "-"
     if isinstance(v, float):
       return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.3e}"
     return str(v)

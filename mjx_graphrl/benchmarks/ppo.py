@@ -128,6 +128,8 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--num-envs", type=int, default=4096)
   parser.add_argument("--chunks", type=int, default=10)
   parser.add_argument("--warmup-chunks", type=int, default=2)
+  parser.add_argument("--policies", nargs="+", default=["mlp", "recgcn", "gcn"], choices=["mlp", "recgcn", "gcn"],
+                      help="policies part: which legged18 runs, in this order (vs mlp needs mlp first)")
   parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
                       help="policies part: one recgcn run per policy.precision")
   parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
@@ -157,18 +159,20 @@ def main(argv: list[str]) -> int:
     raw = raw_steps_per_s(env, n_env)
     print(f"legged18 raw stepping: {raw:.3e} env-steps/s", file=sys.stderr, flush=True)
     base = None
-    # gcn last: on a short device lease, the targets' pair (mlp, recgcn) comes first.
-    runs = [("mlp", "float32")] + [("recgcn", p) for p in args.recgcn_precisions] + [("gcn", "float32")]
+    # The default order puts gcn last: on a short device lease, the targets' pair (mlp, recgcn) comes first.
+    runs = [(name, p) for name in args.policies
+            for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
     for name, precision in runs:
       cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
                       num_minibatches=32, update_epochs=4, reward_scaling=10.0)
       policy = make_policy(name, env, precision=precision)
       print(f"legged18 {name} ({policy.precision}):", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
-      base = base or r["steady_steps_per_s"]
+      if name == "mlp" and base is None:
+        base = r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env, **r,
                    "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
-                   "over_mlp": r["steady_steps_per_s"] / base, **info})
+                   "over_mlp": r["steady_steps_per_s"] / base if base else None, **info})
       write_jsonl(rows[-1:], args.out)
 
   if "seeds" in args.parts:
