@@ -6,7 +6,8 @@ options) and for creatures whose rigid torso is laid out as
   chain     the old layout: a chain of welded segment bodies,
   star      every segment body directly under the head,
   one_body  the chain rewritten into one body (what the package now writes, up to its sites),
-each with the Newton or the CG solver. docs/benchmarks.md reports its numbers.
+each with the Newton or the CG solver ("cg3": CG with 3 iterations; plain names keep the asset's 1).
+docs/benchmarks.md reports its numbers.
 
   python docs/benchmarks/torso_probe.py LEGS LAYOUTS SOLVERS   e.g.  6,18 chain,package newton,cg
 PROBE_N (envs, default 4096) and PROBE_WARM (least warm-up calls, default 50) size it for a CPU.
@@ -105,7 +106,8 @@ def main(argv: list[str]) -> None:
         xml = rewrite(chain_xml(spec), layout, spec.segment_spacing)
       m = mujoco.MjModel.from_xml_string(xml)
       for solver in solvers:
-        m.opt.solver = SOLVERS[solver]
+        name, iterations = re.fullmatch(r"([a-z]+)(\d*)", solver).groups()
+        m.opt.solver, m.opt.iterations = SOLVERS[name], int(iterations or 1)
         rows.append({"model": f"legged{n_legs}", "layout": layout, "solver": solver, "nbody": m.nbody, **timed(m)})
         rows[-1]["x_ant"] = rows[-1]["steps_per_s"] / rows[0]["steps_per_s"]
         print(rows[-1], flush=True)
