@@ -6,7 +6,7 @@ options) and for creatures whose rigid torso is laid out as
   chain     the old layout: a chain of welded segment bodies,
   star      every segment body directly under the head,
   one_body  the chain rewritten into one body (what the package now writes, up to its sites),
-each with the Newton or the CG solver ("cg3": CG with 3 iterations; plain names keep the asset's 1).
+each with the Newton or the CG solver ("cg3": CG with 3 iterations; a plain name: 1, as the assets).
 docs/benchmarks.md reports its numbers.
 
   python docs/benchmarks/torso_probe.py LEGS LAYOUTS SOLVERS   e.g.  6,18 chain,package newton,cg
@@ -90,6 +90,9 @@ def main(argv: list[str]) -> None:
   legs = [int(a) for a in argv[0].split(",")] if argv else [6, 18]
   layouts = argv[1].split(",") if len(argv) > 1 else ["chain", "star", "one_body"]
   solvers = argv[2].split(",") if len(argv) > 2 else ["newton"]
+  for solver in solvers:  # before anything compiles
+    if not re.fullmatch(r"(newton|cg)(\d*)", solver):
+      sys.exit(f"torso_probe: unknown solver '{solver}'; use newton or cg, optionally with an iteration count")
   ant = brax_envs.get_environment("ant", backend="mjx").sys.mj_model
   ant.opt.solver, ant.opt.iterations, ant.opt.ls_iterations = mujoco.mjtSolver.mjSOL_NEWTON, 1, 4
   ant.opt.disableflags = ant.opt.disableflags | mujoco.mjtDisableBit.mjDSBL_EULERDAMP
@@ -106,7 +109,7 @@ def main(argv: list[str]) -> None:
         xml = rewrite(chain_xml(spec), layout, spec.segment_spacing)
       m = mujoco.MjModel.from_xml_string(xml)
       for solver in solvers:
-        name, iterations = re.fullmatch(r"([a-z]+)(\d*)", solver).groups()
+        name, iterations = re.fullmatch(r"(newton|cg)(\d*)", solver).groups()
         m.opt.solver, m.opt.iterations = SOLVERS[name], int(iterations or 1)
         rows.append({"model": f"legged{n_legs}", "layout": layout, "solver": solver, "nbody": m.nbody, **timed(m)})
         rows[-1]["x_ant"] = rows[-1]["steps_per_s"] / rows[0]["steps_per_s"]

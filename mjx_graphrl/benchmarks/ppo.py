@@ -4,10 +4,10 @@ Parts (choose with --parts):
   brax     our PPO + MLP on Brax's ant (mjx) vs Brax's own PPO trainer, Brax's notebook settings
            (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
            lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each.
-  policies legged18 with mlp, gcn and recgcn (one run per --recgcn-precisions): training env-steps/s
-           and the ratio to raw stepping of the same env and batch; each run is seed 001's whole budget
-           (10M steps), timed with compile (train wall: through the last chunk; wall: with the
-           final evaluation too).
+  policies legged18 with mlp, recgcn and gcn (--policies picks; one recgcn run per --recgcn-precisions):
+           training env-steps/s and the ratio to raw stepping of the same env and batch; each run is
+           seed 001's whole budget (10M steps), timed with compile (train wall: through the last
+           chunk; wall: with the final evaluation too).
   seeds    1 vs 16 vmapped seeds: aggregate env-steps/s.
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
 after compilation far slower); wall times include everything, compile too.
