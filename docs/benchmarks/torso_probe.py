@@ -89,10 +89,12 @@ def timed(m: mujoco.MjModel, n: int = N_ENVS, steps: int = 20, frames: int = 5) 
 def main(argv: list[str]) -> None:
   legs = [int(a) for a in argv[0].split(",")] if argv else [6, 18]
   layouts = argv[1].split(",") if len(argv) > 1 else ["chain", "star", "one_body"]
-  solvers = argv[2].split(",") if len(argv) > 2 else ["newton"]
-  for solver in solvers:  # before anything compiles
-    if not re.fullmatch(r"(newton|cg)(\d*)", solver):
+  solvers = {}  # name -> (mjtSolver, iterations), parsed before anything compiles
+  for solver in argv[2].split(",") if len(argv) > 2 else ["newton"]:
+    match = re.fullmatch(r"(newton|cg)(\d*)", solver)
+    if match is None:
       sys.exit(f"torso_probe: unknown solver '{solver}'; use newton or cg, optionally with an iteration count")
+    solvers[solver] = (SOLVERS[match[1]], int(match[2] or 1))
   ant = brax_envs.get_environment("ant", backend="mjx").sys.mj_model
   ant.opt.solver, ant.opt.iterations, ant.opt.ls_iterations = mujoco.mjtSolver.mjSOL_NEWTON, 1, 4
   ant.opt.disableflags = ant.opt.disableflags | mujoco.mjtDisableBit.mjDSBL_EULERDAMP
@@ -108,9 +110,8 @@ def main(argv: list[str]) -> None:
       else:
         xml = rewrite(chain_xml(spec), layout, spec.segment_spacing)
       m = mujoco.MjModel.from_xml_string(xml)
-      for solver in solvers:
-        name, iterations = re.fullmatch(r"(newton|cg)(\d*)", solver).groups()
-        m.opt.solver, m.opt.iterations = SOLVERS[name], int(iterations or 1)
+      for solver, (kind, iterations) in solvers.items():
+        m.opt.solver, m.opt.iterations = kind, iterations
         rows.append({"model": f"legged{n_legs}", "layout": layout, "solver": solver, "nbody": m.nbody, **timed(m)})
         rows[-1]["x_ant"] = rows[-1]["steps_per_s"] / rows[0]["steps_per_s"]
         print(rows[-1], flush=True)
