@@ -40,3 +40,14 @@ def test_table_rounds_floats_and_dashes_missing_values():
   rows = [{"policy": "recgcn", "rate": 123456.0, "over_mlp": None}, {"policy": "mlp", "rate": 0.51234}]
   table = format_table(rows, [("policy", "policy"), ("rate", "steps/s"), ("over_mlp", "vs mlp")])
   assert table.splitlines()[2:] == ["| recgcn | 1.235e+05 | - |", "| mlp | 0.512 | - |"]
+
+
+def test_envs_benchmark_takes_space_or_comma_separated_lists():
+  import pytest
+
+  from mjx_graphrl.benchmarks.envs import main, split_list
+
+  assert split_list(["ant,legged6", "legged18", ""]) == ["ant", "legged6", "legged18"]
+  with pytest.raises(SystemExit) as e:  # a bad size is argparse's usage error, before any env is built
+    main(["--envs", "ant", "--batch-sizes", "4096", "lots"])
+  assert e.value.code == 2

@@ -1,6 +1,7 @@
 """Raw stepping throughput (env steps/s) of the MJX creatures next to Brax's `ant` (backend mjx).
 
-`python -m mjx_graphrl.benchmarks envs [--envs legged6,legged18,ant] [--batch-sizes 4096,16384,65536]`
+`python -m mjx_graphrl.benchmarks envs [--envs legged6 legged18 ant] [--batch-sizes 4096 16384 65536]`
+(lists as the other benchmarks take them, or comma-separated: `--envs legged6,ant --batch-sizes 4096,16384`)
 
 Each jitted call steps B envs `--steps-per-call` times in a `lax.scan` with fresh uniform random
 actions, without auto-reset (raw physics, as the issue's numbers). Timing goes through `time_steady`:
@@ -73,18 +74,26 @@ def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warm
   }
 
 
+def split_list(values: list[str]) -> list[str]:
+  """["a,b", "c"] -> ["a", "b", "c"]: space- and comma-separated lists both work."""
+  return [v for value in values for v in value.split(",") if v]
+
+
 def main(argv: list[str]) -> int:
   parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__.split("\n")[0])
-  parser.add_argument("--envs", default=",".join(DEFAULT_ENVS), help="comma-separated env names (ant = Brax's)")
-  parser.add_argument("--batch-sizes", default="4096,16384,65536", help="comma-separated numbers of envs")
+  parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="env names (ant = Brax's)")
+  parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")
   parser.add_argument("--steps-per-call", type=int, default=100, help="env steps per jitted call")
   parser.add_argument("--window", type=int, default=10, help="calls per warm-up window")
   parser.add_argument("--max-warmup-calls", type=int, default=400)
   parser.add_argument("--timed-calls", type=int, default=20)
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
-  names = [n for n in args.envs.split(",") if n]
-  sizes = [int(b) for b in args.batch_sizes.split(",") if b]
+  names = split_list(args.envs)
+  try:
+    sizes = [int(b) for b in split_list(args.batch_sizes)]
+  except ValueError:
+    parser.error(f"--batch-sizes takes whole numbers of envs, got {' '.join(args.batch_sizes)}")
   info = machine_info()
   rows = []
   for batch_size in sizes:
