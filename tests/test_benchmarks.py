@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from mjx_graphrl.benchmarks.ppo import brax_steady_sps
 
 
@@ -43,11 +45,47 @@ def test_table_rounds_floats_and_dashes_missing_values():
 
 
 def test_envs_benchmark_takes_space_or_comma_separated_lists():
-  import pytest
-
   from mjx_graphrl.benchmarks.envs import main, split_list
 
   assert split_list(["ant,legged6", "legged18", ""]) == ["ant", "legged6", "legged18"]
   with pytest.raises(SystemExit) as e:  # a bad size is argparse's usage error, before any env is built
     main(["--envs", "ant", "--batch-sizes", "4096", "lots"])
   assert e.value.code == 2
+
+
+SCALING_SET = ["policy.hidden_size=8", "algo.num_unrolls=2", "algo.num_minibatches=4", "algo.update_epochs=2",
+               "algo.eval_envs=4", "algo.distribution=normal", "algo.reward_scaling=1.0", "env.num_robots=4",
+               "env.episode_length=20", "env.dt=0.05", "env.topology=complete"]
+
+
+def test_scaling_runs_train_py_on_1_and_2_forced_devices_with_twice_the_envs(tmp_path, capsys):
+  """The multi-GPU benchmark's dry run: 2 forced CPU devices stand in for 2 GPUs."""
+  import json
+
+  from mjx_graphrl.benchmarks.scaling import main, read_chunks
+
+  out, plot = tmp_path / "scaling.jsonl", tmp_path / "curves.png"
+  assert main(["--cpu", "--devices", "1", "2", "--env", "consensus", "--policy", "gcn", "--envs-per-device", "8",
+               "--timesteps", "640", "--evals", "4", "--run-root", str(tmp_path), "--out", str(out),
+               "--plot", str(plot), "--set", *SCALING_SET]) == 0
+  one, two = (json.loads(line) for line in out.read_text().splitlines())
+  assert (one["devices_seen"], two["devices_seen"]) == (1, 2)  # train.py saw the forced devices
+  assert (one["num_envs"], two["num_envs"]) == (8, 16) and one["env_steps"] == two["env_steps"] == 640
+  # 640 steps are 8 updates of 8 envs x 10 steps on one device, 4 updates of 16 envs on two; the
+  # 2-device run evaluates half as often, so both runs' chunks hold two updates each.
+  chunks = [read_chunks(tmp_path / f"devices{d}" / "metrics.csv") for d in (1, 2)]
+  assert [[c["updates"] for c in run] for run in chunks] == [[2, 2, 2, 2], [2, 2]]
+  assert "algo.num_envs=16" in capsys.readouterr().out
+  assert two["speedup"] == pytest.approx(two["steady_steps_per_s"] / one["steady_steps_per_s"])
+  assert two["update_time_ratio"] == pytest.approx(two["update_s"] / one["update_s"]) and two["speedup_target"] == 1.8
+  assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_scaling_rejects_bad_input_before_training(tmp_path):
+  from mjx_graphrl.benchmarks.scaling import main
+
+  for bad in (["--devices", "1", "2", "--evals", "3"], ["--devices", "0"], ["--set", "algo.num_envs=64"]):
+    with pytest.raises(SystemExit) as e:
+      main(["--cpu", "--run-root", str(tmp_path / "r"), *bad])
+    assert e.value.code == 2
+  assert not (tmp_path / "r").exists()  # nothing ran

@@ -124,7 +124,8 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
   print(f"{status}: {env_name} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
-        f"seed(s), eval return {ret:.4g}, last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
+        f"seed(s) on {jax.device_count()} device(s), eval return {ret:.4g},"
+        f" last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
   return {**last, "interrupted": interrupted, "wall_s": wall}
 
 

@@ -11,6 +11,7 @@ BENCHMARKS = {
   "ppo": "mjx_graphrl.benchmarks.ppo",
   "envs": "mjx_graphrl.benchmarks.envs",
   "policies": "mjx_graphrl.benchmarks.policies",
+  "scaling": "mjx_graphrl.benchmarks.scaling",
 }
 
 

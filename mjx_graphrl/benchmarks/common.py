@@ -13,21 +13,26 @@ from typing import Any
 import jax
 
 
-def machine_info() -> dict[str, Any]:
-  """Card and library versions, stamped on every result."""
+def library_versions() -> dict[str, str | None]:
+  """Installed versions of the libraries that decide the speed (None: not installed)."""
   versions = {}
   for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "jraph"):
     try:
       versions[pkg] = metadata.version(pkg)
     except metadata.PackageNotFoundError:
       versions[pkg] = None
+  return versions
+
+
+def machine_info() -> dict[str, Any]:
+  """Card and library versions, stamped on every result."""
   device = jax.devices()[0]
   return {
     "device": getattr(device, "device_kind", str(device)),
     "platform": device.platform,
     "num_devices": jax.device_count(),
     "python": platform.python_version(),
-    "versions": versions,
+    "versions": library_versions(),
   }
 
 

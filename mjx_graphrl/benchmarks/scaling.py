@@ -1,0 +1,175 @@
+"""Scaling of `python train.py` over the devices of one host: the same run on 1 and on k devices at
+k times the env batch, side by side in one call.
+
+`python -m mjx_graphrl.benchmarks scaling [--devices 1 2] [--env legged18] [--policy recgcn]
+    [--envs-per-device 4096] [--timesteps 10000000] [--evals 8] [--set algo.KEY=VALUE ...]`
+
+Each device count d runs train.py in its own process that sees only the first d GPUs
+(CUDA_VISIBLE_DEVICES; `--cpu` forces d host devices instead, to try the benchmark without GPUs), with
+algo.num_envs = d x --envs-per-device and the same total env steps. The d-device run evaluates
+--evals / d times, so that each of its jitted chunks holds as many updates, of the same work per
+device, as a chunk of the 1-device run: on a host without a bottleneck the chunks take equally long.
+Per run: steady env-steps/s (median over the chunks after the first, which waits on compilation),
+median seconds per update (a chunk, evaluation included, over its updates), the process's wall time
+and the final evaluation return. Against 1 device: `speedup` (target >= 0.9 d) and `update_time_ratio`
+(target <= 1.1). `--plot` overlays the return curves over env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from mjx_graphrl.benchmarks.common import format_table, library_versions, write_jsonl
+
+TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
+FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "run_dir", "resume", "env", "policy",
+              "algo")
+
+
+def read_chunks(metrics_csv: Path) -> list[dict]:
+  """The rows of metrics.csv that end a chunk (those with an evaluation), each with the number of
+  updates its chunk ran. Returns [{update, updates, env_steps, eval_return, env_steps_per_s, chunk_s}]."""
+  with open(metrics_csv) as f:
+    rows = [r for r in csv.DictReader(f) if r.get("eval_return") and math.isfinite(float(r["eval_return"]))]
+  out, prev = [], 0
+  for r in rows:
+    update = int(r["update"])
+    out.append({"update": update, "updates": update - prev, "env_steps": int(r["env_steps"]),
+                "eval_return": float(r["eval_return"]), "env_steps_per_s": float(r["env_steps_per_s"]),
+                "chunk_s": float(r["chunk_s"])})
+    prev = update
+  return out
+
+
+def summarize(chunks: list[dict]) -> dict:
+  """Steady rate and seconds per update from the chunks after the first (all of them if only one)."""
+  steady = chunks[1:] or chunks
+  return {"chunks": len(chunks), "steady_steps_per_s": statistics.median(c["env_steps_per_s"] for c in steady),
+          "update_s": statistics.median(c["chunk_s"] / c["updates"] for c in steady),
+          "env_steps": chunks[-1]["env_steps"], "final_return": chunks[-1]["eval_return"]}
+
+
+def compare(rows: list[dict]) -> None:
+  """Add speedup and update-time ratio against the 1-device row (when there is one) to every row."""
+  base = next((r for r in rows if r["devices"] == 1), None)
+  for r in rows:
+    if base is not None:
+      r["speedup"] = r["steady_steps_per_s"] / base["steady_steps_per_s"]
+      r["speedup_target"] = 0.9 * r["devices"]
+      r["update_time_ratio"] = r["update_s"] / base["update_s"]
+
+
+def child_env(devices: int, cpu: bool) -> dict:
+  env = {**os.environ, "NCCL_NVLS_ENABLE": "0"}  # NVLink multicast stays off on these hosts
+  if cpu:
+    env["JAX_PLATFORMS"] = "cpu"
+    flags = re.sub(r"--xla_force_host_platform_device_count=\d+", "", env.get("XLA_FLAGS", ""))
+    env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={devices}".strip()
+  else:
+    env["CUDA_VISIBLE_DEVICES"] = ",".join(str(i) for i in range(devices))
+  return env
+
+
+def run_one(devices: int, args, run_dir: Path) -> dict:
+  """train.py on `devices` devices; its chunks from metrics.csv, summarized."""
+  cmd = [sys.executable, str(TRAIN_PY), f"env={args.env}", f"policy={args.policy}", "algo=ppo",
+         f"algo.num_envs={devices * args.envs_per_device}", f"algo.total_timesteps={args.timesteps}",
+         f"algo.num_evals={args.evals // devices}", f"run_dir={run_dir}", *args.set]
+  print(f"== {devices} device(s): {' '.join(cmd[1:])}", flush=True)
+  t0 = time.perf_counter()
+  proc = subprocess.run(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True, check=False)
+  wall = time.perf_counter() - t0
+  print(proc.stdout, end="", flush=True)
+  found = re.search(r"on (\d+) device\(s\)", proc.stdout)
+  if proc.returncode != 0 or found is None:
+    raise SystemExit(f"error: train.py on {devices} device(s) failed (exit {proc.returncode}); see its output above")
+  return {"benchmark": "scaling", "env": args.env, "policy": args.policy, "devices": devices,
+          "devices_seen": int(found.group(1)), "num_envs": devices * args.envs_per_device,
+          **summarize(read_chunks(run_dir / "metrics.csv")), "wall_s": wall, "run_dir": str(run_dir)}
+
+
+def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
+  """Evaluation return over env steps, one line per run: runs[label] = read_chunks(...)."""
+  from mjx_graphrl.plots import plt
+
+  fig, ax = plt.subplots(figsize=(5.5, 3.5))
+  for label, chunks in runs.items():
+    ax.plot([c["env_steps"] for c in chunks], [c["eval_return"] for c in chunks], "o-", label=label)
+  ax.set_xlabel("env steps")
+  ax.set_ylabel("evaluation return")
+  ax.set_title(title)
+  ax.grid(True, alpha=0.3)
+  ax.legend()
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def device_name(cpu: bool) -> str:
+  """The card's name from nvidia-smi (the parent never starts JAX, so the GPUs stay free for train.py)."""
+  if cpu:
+    return "cpu"
+  try:
+    out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
+                         text=True, check=True).stdout
+    return out.splitlines()[0].strip()
+  except (OSError, subprocess.CalledProcessError, IndexError):
+    return "unknown"
+
+
+def main(argv: list[str]) -> int:
+  p = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__.split("\n")[0])
+  p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
+  p.add_argument("--env", default="legged18")
+  p.add_argument("--policy", default="recgcn")
+  p.add_argument("--envs-per-device", type=int, default=4096)
+  p.add_argument("--timesteps", type=int, default=10_000_000, help="env steps of every run")
+  p.add_argument("--evals", type=int, default=8, help="evaluations of the 1-device run (d devices: evals / d)")
+  p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", help="more train.py overrides")
+  p.add_argument("--cpu", action="store_true", help="force d CPU devices instead of using GPUs (a dry run)")
+  p.add_argument("--run-root", default=None, help="run directories go here (default runs/scaling-<time>)")
+  p.add_argument("--out", default=None, help="append JSON lines here")
+  p.add_argument("--plot", default=None, help="return curves PNG (default <run-root>/scaling.png)")
+  args = p.parse_args(argv)
+  if not TRAIN_PY.is_file():
+    p.error(f"needs train.py at {TRAIN_PY}: run it from a checkout of the repository")
+  if any(d < 1 for d in args.devices) or len(set(args.devices)) != len(args.devices):
+    p.error(f"--devices takes distinct counts >= 1, got {args.devices}")
+  if args.evals < 1 or any(args.evals % d for d in args.devices):
+    p.error(f"--evals ({args.evals}) must be a positive multiple of every device count {args.devices}, so "
+            "that every run's chunks hold the same number of updates")
+  if args.envs_per_device < 1 or args.timesteps < 1:
+    p.error("--envs-per-device and --timesteps must be >= 1")
+  fixed = [s for s in args.set if s.lstrip("+").partition("=")[0] in FIXED_KEYS]
+  if fixed:
+    p.error(f"--set cannot change what the benchmark sets itself: {' '.join(fixed)}")
+  root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
+  root.mkdir(parents=True, exist_ok=True)
+
+  info = {"device": device_name(args.cpu), "python": platform.python_version(), "versions": library_versions()}
+  rows = [{**run_one(d, args, root / f"devices{d}"), **info} for d in sorted(args.devices)]
+  compare(rows)
+  write_jsonl(rows, args.out)
+  plot = Path(args.plot or root / "scaling.png")
+  plot_curves({f"{r['devices']} device(s), {r['num_envs']} envs": read_chunks(Path(r["run_dir"]) / "metrics.csv")
+               for r in rows}, plot, f"{args.env} {args.policy}, {args.timesteps:,} env steps")
+  print(format_table(rows, [
+    ("devices", "devices"), ("num_envs", "envs"), ("steady_steps_per_s", "steady steps/s"), ("speedup", "speedup"),
+    ("speedup_target", "target"), ("update_s", "s/update"), ("update_time_ratio", "vs 1 device"),
+    ("final_return", "final return"), ("wall_s", "wall s")]))
+  print(f"return curves: {plot}")
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main(sys.argv[1:]))
