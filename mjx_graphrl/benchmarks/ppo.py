@@ -145,6 +145,9 @@ def main(argv: list[str]) -> int:
     hidden = (256, 256)
     ours = train_timed(cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
                        args.chunks, args.warmup_chunks)
+    # Printed now, so that a run cut off during Brax's training still shows ours.
+    print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
+          f"wall {ours['wall_s']:.0f} s; now Brax's trainer", file=sys.stderr, flush=True)
     brax = brax_baseline(args.ant_steps, args.chunks, n_env, args.warmup_chunks, hidden)
     rows.append({"benchmark": "ppo_vs_brax_ant", "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
