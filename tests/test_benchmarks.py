@@ -82,10 +82,16 @@ def test_scaling_runs_train_py_on_1_and_2_forced_devices_with_twice_the_envs(tmp
 
 
 def test_scaling_rejects_bad_input_before_training(tmp_path):
+  import shutil
+
   from mjx_graphrl.benchmarks.scaling import main
 
   for bad in (["--devices", "1", "2", "--evals", "3"], ["--devices", "0"], ["--set", "algo.num_envs=64"]):
     with pytest.raises(SystemExit) as e:
       main(["--cpu", "--run-root", str(tmp_path / "r"), *bad])
+    assert e.value.code == 2
+  if not shutil.which("nvidia-smi"):  # without --cpu, GPUs are needed: none here
+    with pytest.raises(SystemExit) as e:
+      main(["--devices", "1", "--run-root", str(tmp_path / "r")])
     assert e.value.code == 2
   assert not (tmp_path / "r").exists()  # nothing ran

@@ -93,6 +93,9 @@ def run_one(devices: int, args, run_dir: Path) -> dict:
   found = re.search(r"on (\d+) device\(s\)", proc.stdout)
   if proc.returncode != 0 or found is None:
     raise SystemExit(f"error: train.py on {devices} device(s) failed (exit {proc.returncode}); see its output above")
+  if int(found.group(1)) != devices:  # e.g. fewer GPUs than asked for: CUDA_VISIBLE_DEVICES cannot add any
+    raise SystemExit(f"error: train.py saw {found.group(1)} device(s) where {devices} were asked for; this host "
+                     "has fewer (`--cpu` dry-runs the benchmark on forced CPU devices)")
   return {"benchmark": "scaling", "env": args.env, "policy": args.policy, "devices": devices,
           "devices_seen": int(found.group(1)), "num_envs": devices * args.envs_per_device,
           **summarize(read_chunks(run_dir / "metrics.csv")), "wall_s": wall, "run_dir": str(run_dir)}
@@ -115,16 +118,15 @@ def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
   plt.close(fig)
 
 
-def device_name(cpu: bool) -> str:
-  """The card's name from nvidia-smi (the parent never starts JAX, so the GPUs stay free for train.py)."""
-  if cpu:
-    return "cpu"
+def gpu_names() -> list[str]:
+  """The local NVIDIA GPUs' names from nvidia-smi, [] where there is none (the parent never starts JAX,
+  so the GPUs stay free for train.py)."""
   try:
     out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
                          text=True, check=True).stdout
-    return out.splitlines()[0].strip()
-  except (OSError, subprocess.CalledProcessError, IndexError):
-    return "unknown"
+  except (OSError, subprocess.CalledProcessError):
+    return []
+  return [line.strip() for line in out.splitlines() if line.strip()]
 
 
 def main(argv: list[str]) -> int:
@@ -153,10 +155,14 @@ def main(argv: list[str]) -> int:
   fixed = [s for s in args.set if s.lstrip("+").partition("=")[0] in FIXED_KEYS]
   if fixed:
     p.error(f"--set cannot change what the benchmark sets itself: {' '.join(fixed)}")
+  gpus = [] if args.cpu else gpu_names()
+  if not args.cpu and len(gpus) < max(args.devices):
+    p.error(f"asked for {max(args.devices)} GPUs, nvidia-smi finds {len(gpus)}; --cpu dry-runs the benchmark "
+            "on forced CPU devices")
   root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
   root.mkdir(parents=True, exist_ok=True)
 
-  info = {"device": device_name(args.cpu), "python": platform.python_version(), "versions": library_versions()}
+  info = {"device": gpus[0] if gpus else "cpu", "python": platform.python_version(), "versions": library_versions()}
   rows = [{**run_one(d, args, root / f"devices{d}"), **info} for d in sorted(args.devices)]
   compare(rows)
   write_jsonl(rows, args.out)
