@@ -62,11 +62,12 @@ def summarize(chunks: list[dict]) -> dict:
 def compare(rows: list[dict]) -> None:
   """Add speedup and update-time ratio against the 1-device row (when there is one) to every row."""
   base = next((r for r in rows if r["devices"] == 1), None)
+  if base is None:
+    return
   for r in rows:
-    if base is not None:
-      r["speedup"] = r["steady_steps_per_s"] / base["steady_steps_per_s"]
-      r["speedup_target"] = 0.9 * r["devices"]
-      r["update_time_ratio"] = r["update_s"] / base["update_s"]
+    r["speedup"] = r["steady_steps_per_s"] / base["steady_steps_per_s"]
+    r["speedup_target"] = 0.9 * r["devices"]
+    r["update_time_ratio"] = r["update_s"] / base["update_s"]
 
 
 def child_env(devices: int, cpu: bool) -> dict:
@@ -80,8 +81,8 @@ def child_env(devices: int, cpu: bool) -> dict:
   return env
 
 
-def run_one(devices: int, args, run_dir: Path) -> dict:
-  """train.py on `devices` devices; its chunks from metrics.csv, summarized."""
+def run_one(devices: int, args, run_dir: Path) -> tuple[dict, list[dict]]:
+  """train.py on `devices` devices. Returns (its row: chunks summarized, its chunks from metrics.csv)."""
   cmd = [sys.executable, str(TRAIN_PY), f"env={args.env}", f"policy={args.policy}", "algo=ppo",
          f"algo.num_envs={devices * args.envs_per_device}", f"algo.total_timesteps={args.timesteps}",
          f"algo.num_evals={args.evals // devices}", f"run_dir={run_dir}", *args.set]
@@ -96,9 +97,10 @@ def run_one(devices: int, args, run_dir: Path) -> dict:
   if int(found.group(1)) != devices:  # e.g. fewer GPUs than asked for: CUDA_VISIBLE_DEVICES cannot add any
     raise SystemExit(f"error: train.py saw {found.group(1)} device(s) where {devices} were asked for; this host "
                      "has fewer (`--cpu` dry-runs the benchmark on forced CPU devices)")
+  chunks = read_chunks(run_dir / "metrics.csv")
   return {"benchmark": "scaling", "env": args.env, "policy": args.policy, "devices": devices,
           "devices_seen": int(found.group(1)), "num_envs": devices * args.envs_per_device,
-          **summarize(read_chunks(run_dir / "metrics.csv")), "wall_s": wall, "run_dir": str(run_dir)}
+          **summarize(chunks), "wall_s": wall, "run_dir": str(run_dir)}, chunks
 
 
 def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
@@ -163,12 +165,15 @@ def main(argv: list[str]) -> int:
   root.mkdir(parents=True, exist_ok=True)
 
   info = {"device": gpus[0] if gpus else "cpu", "python": platform.python_version(), "versions": library_versions()}
-  rows = [{**run_one(d, args, root / f"devices{d}"), **info} for d in sorted(args.devices)]
+  rows, curves = [], {}
+  for d in sorted(args.devices):
+    row, chunks = run_one(d, args, root / f"devices{d}")
+    rows.append({**row, **info})
+    curves[f"{d} device(s), {row['num_envs']} envs"] = chunks
   compare(rows)
   write_jsonl(rows, args.out)
   plot = Path(args.plot or root / "scaling.png")
-  plot_curves({f"{r['devices']} device(s), {r['num_envs']} envs": read_chunks(Path(r["run_dir"]) / "metrics.csv")
-               for r in rows}, plot, f"{args.env} {args.policy}, {args.timesteps:,} env steps")
+  plot_curves(curves, plot, f"{args.env} {args.policy}, {args.timesteps:,} env steps")
   print(format_table(rows, [
     ("devices", "devices"), ("num_envs", "envs"), ("steady_steps_per_s", "steady steps/s"), ("speedup", "speedup"),
     ("speedup_target", "target"), ("update_s", "s/update"), ("update_time_ratio", "vs 1 device"),
