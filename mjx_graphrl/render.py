@@ -32,6 +32,7 @@ if "mujoco" not in sys.modules:
 
 import argparse
 import dataclasses
+import importlib
 import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -231,6 +232,20 @@ def _render_model(env):
   return model if (model.nq, model.nv) == (env.mj_model.nq, env.mj_model.nv) else env.mj_model
 
 
+def _renderer_class(mujoco):
+  """mujoco.Renderer; where `import mujoco` left it out, because mujoco swallows its renderer's
+  ImportError (e.g. no libEGL.so.1 under MUJOCO_GL=egl), import it again so that the error shows."""
+  if hasattr(mujoco, "Renderer"):
+    return mujoco.Renderer
+  for name in ("mujoco.rendering.classic.renderer", "mujoco.renderer"):  # new, then older mujoco layout
+    try:
+      return importlib.import_module(name).Renderer
+    except ModuleNotFoundError as e:
+      if e.name != name:
+        raise
+  raise ImportError("this mujoco has no Renderer")
+
+
 def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height: int) -> np.ndarray:
   """MuJoCo renders of a creature: qpos [T, nq], qvel [T, nv] -> frames [T, height, width, 3] uint8,
   from a camera tracking the middle torso segment from the side."""
@@ -240,12 +255,13 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
   model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
   model.vis.global_.offheight = max(model.vis.global_.offheight, height)
   try:
-    renderer = mujoco.Renderer(model, height, width)
+    renderer = _renderer_class(mujoco)(model, height, width)
   except Exception as e:  # no GL context: say what to install instead of PyOpenGL's traceback
     raise RuntimeError(
       f"render: MuJoCo could not open an offscreen GL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {e}. "
       "On a CPU machine: apt-get install -y libosmesa6 and MUJOCO_GL=osmesa; on an NVIDIA GPU: MUJOCO_GL=egl "
-      "(set it before anything imports mujoco)") from e
+      "and the GLVND EGL loader libEGL.so.1 (apt-get install -y libegl1; the driver brings only "
+      "libEGL_nvidia); set MUJOCO_GL before anything imports mujoco") from e
   segments = env.spec.num_segments
   camera = mujoco.MjvCamera()
   camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING

@@ -92,3 +92,23 @@ def test_bad_input_is_one_line(tmp_path):
   assert result.returncode == 2 and "config.yaml not found" in result.stderr
   with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
     RenderConfig(steps=0)
+
+
+def test_a_missing_gl_library_is_named_in_the_error(monkeypatch):
+  # mujoco swallows its renderer's ImportError (the GPU image here had libEGL_nvidia but no libEGL.so.1):
+  # render re-imports it so that the cause and the fix show, instead of "no attribute 'Renderer'".
+  import mujoco
+
+  from mjx_graphrl import render as render_module
+  from mjx_graphrl.envs import make_env
+
+  env = make_env("legged6")
+  monkeypatch.delattr(mujoco, "Renderer", raising=False)
+
+  def no_egl(name):
+    raise ImportError("Unable to load EGL library: libEGL.so.1: cannot open shared object file")
+
+  monkeypatch.setattr(render_module.importlib, "import_module", no_egl)
+  qpos, qvel = np.zeros((1, env.mj_model.nq)), np.zeros((1, env.mj_model.nv))
+  with pytest.raises(RuntimeError, match=r"libEGL.so.1: cannot open shared object file.*apt-get install -y libegl1"):
+    render_module.creature_frames(env, qpos, qvel, 32, 24)
