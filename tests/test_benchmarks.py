@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -34,6 +35,35 @@ def test_train_timed_counts_every_step_and_orders_its_walls():
   assert r["env_steps"] == 6 * cfg.steps_per_update  # 3 chunks of 2 updates, none dropped
   assert 0 < r["compile_and_first_chunk_s"] <= r["train_wall_s"] <= r["wall_s"]
   assert r["steady_steps_per_s"] > 0 and math.isfinite(r["reward"])
+
+
+def test_update_breakdown_splits_an_update_into_rollout_and_epochs():
+  from probe_envs import CueProbe
+
+  from mjx_graphrl.algos.ppo import PPOConfig
+  from mjx_graphrl.benchmarks.ppo import update_breakdown
+  from mjx_graphrl.policies import make_policy
+
+  env = CueProbe()
+  # A wide MLP and 8 minibatches per epoch: the learner dominates, so 4 epochs must take longer than 1.
+  cfg = PPOConfig(num_envs=64, unroll_length=4, num_unrolls=2, num_minibatches=8, update_epochs=4,
+                  total_timesteps=64 * 8)
+  r = update_breakdown(cfg, env, make_policy("mlp", env, hidden_sizes=(512, 512)), timed_calls=2)
+  assert r["epochs"] == 4 and r["steps_per_update"] == 64 * 8
+  assert r["update_s"] > r["update_one_epoch_s"] > 0 and r["epoch_s"] > 0
+  assert r["rollout_s"] + 4 * r["epoch_s"] == pytest.approx(r["update_s"])
+  assert r["sgd_step_ms"] == pytest.approx(1e3 * r["epoch_s"] / 8)
+  with pytest.raises(ValueError, match="update_epochs >= 2"):
+    update_breakdown(dataclasses.replace(cfg, update_epochs=1), env, make_policy("mlp", env))
+
+
+def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(capsys):
+  from mjx_graphrl.benchmarks.ppo import main
+
+  with pytest.raises(SystemExit) as e:
+    main(["--parts", "breakdown", "--policies", "recgcn", "--policy-set", "k=0"])
+  assert e.value.code == 2 and "recgcn policy: k (the Chebyshev filter size K) must be an integer >= 1" in (
+    capsys.readouterr().err)
 
 
 def test_table_rounds_floats_and_dashes_missing_values():

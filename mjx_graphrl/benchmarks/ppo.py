@@ -9,6 +9,11 @@ Parts (choose with --parts):
            seed 001's whole budget (10M steps), timed with compile (train wall: through the last
            chunk; wall: with the final evaluation too).
   seeds    1 vs 16 vmapped seeds: aggregate env-steps/s.
+  breakdown where a legged18 update's time goes, per --policies run: the steady time of one update at
+           the policies part's settings (E = 4 epochs) and at E = 1 gives the rollout (physics, policy
+           forward, GAE) and the learner's time per epoch: T(E) = rollout + E * epoch.
+--policy-set KEY=VALUE overrides the legged18 policies' settings (parts policies and breakdown), e.g.
+`--policy-set separate_critic=false` to time recgcn with one tower.
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
 after compilation far slower); wall times include everything, compile too.
 """
@@ -16,6 +21,7 @@ after compilation far slower); wall times include everything, compile too.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -26,7 +32,9 @@ import jax.numpy as jnp
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.algos.ppo_run import compile_ahead
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,
@@ -118,11 +126,41 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
           "first_eval_s": stamps[0][1] - t0}
 
 
+def legged_config(num_envs: int, total_timesteps: int) -> PPOConfig:
+  """The legged18 runs' PPO settings (the `algo=ppo` preset's shape)."""
+  return PPOConfig(num_envs=num_envs, total_timesteps=total_timesteps, unroll_length=5, num_unrolls=16,
+                   num_minibatches=32, update_epochs=4, reward_scaling=10.0)
+
+
+def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> dict:
+  """Steady seconds of one PPO update at config.update_epochs = E (>= 2) and at 1 epoch, and what they
+  imply, since they differ only in the learner's epochs: epoch_s = (T(E) - T(1)) / (E - 1) and
+  rollout_s = T(1) - epoch_s (physics, policy forward and GAE)."""
+  epochs = config.update_epochs
+  if epochs < 2:
+    raise ValueError(f"update_breakdown: needs update_epochs >= 2 to tell the rollout from the learner, got {epochs}")
+  per_update = {}
+  for e in (epochs, 1):
+    fns = make_train(dataclasses.replace(config, update_epochs=e), env, policy)
+    update = jax.jit(lambda s, fns=fns: fns.update(s)[0])
+    # Updates take seconds: warm up in windows of 2 calls (the slow start is over within a few).
+    t = time_steady(update, jax.jit(fns.init)(jax.random.PRNGKey(0)), window=2, min_warmup_calls=2,
+                    max_warmup_calls=8, timed_calls=timed_calls)
+    per_update[e] = t["per_call_s"]
+    print(f"  {policy.name} update at {e} epoch(s): {t['per_call_s']:.3f} s steady", file=sys.stderr, flush=True)
+  epoch_s = (per_update[epochs] - per_update[1]) / (epochs - 1)
+  return {"update_s": per_update[epochs], "update_one_epoch_s": per_update[1], "epochs": epochs,
+          "rollout_s": per_update[1] - epoch_s, "epoch_s": epoch_s,
+          "sgd_step_ms": 1e3 * epoch_s / config.num_minibatches, "learner_share": epochs * epoch_s / per_update[epochs],
+          "steps_per_update": config.steps_per_update,
+          "steady_steps_per_s": config.steps_per_update / per_update[epochs]}
+
+
 def main(argv: list[str]) -> int:
   parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
-                      choices=["brax", "policies", "seeds"])
+                      choices=["brax", "policies", "seeds", "breakdown"])
   parser.add_argument("--ant-steps", type=int, default=30_000_000)
   parser.add_argument("--legged-steps", type=int, default=10_000_000)
   parser.add_argument("--num-envs", type=int, default=4096)
@@ -132,12 +170,23 @@ def main(argv: list[str]) -> int:
                       help="policies part: which legged18 runs, in this order (vs mlp needs mlp first)")
   parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
                       help="policies part: one recgcn run per policy.precision")
+  parser.add_argument("--policy-set", nargs="+", default=[], metavar="KEY=VALUE",
+                      help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
   parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
   parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
-  info, rows = machine_info(), []
   n_env = args.num_envs
+  # The legged18 runs of parts policies and breakdown; the default order puts gcn last: on a short device
+  # lease, the targets' pair (mlp, recgcn) comes first.
+  runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
+  legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
+  try:  # a bad --policy-set fails here, before anything compiles
+    policy_set = parse_assignments(args.policy_set, "--policy-set")
+    legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
+  except ConfigError as e:
+    parser.error(str(e))
+  info, rows = machine_info(), []
 
   if "brax" in args.parts:
     ant = make_env("ant")
@@ -158,24 +207,28 @@ def main(argv: list[str]) -> int:
     write_jsonl(rows[-1:], args.out)
 
   if "policies" in args.parts:
-    env = make_env("legged18")
+    env = legged18
     raw = raw_steps_per_s(env, n_env)
     print(f"legged18 raw stepping: {raw:.3e} env-steps/s", file=sys.stderr, flush=True)
     base = None
-    # The default order puts gcn last: on a short device lease, the targets' pair (mlp, recgcn) comes first.
-    runs = [(name, p) for name in args.policies
-            for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
-    for name, precision in runs:
-      cfg = PPOConfig(num_envs=n_env, total_timesteps=args.legged_steps, unroll_length=5, num_unrolls=16,
-                      num_minibatches=32, update_epochs=4, reward_scaling=10.0)
-      policy = make_policy(name, env, precision=precision)
+    for (name, _), policy in zip(runs, legged_policies):
+      cfg = legged_config(n_env, args.legged_steps)
       print(f"legged18 {name} ({policy.precision}):", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
       if name == "mlp" and base is None:
         base = r["steady_steps_per_s"]
-      rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env, **r,
+      rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env,
+                   "policy_set": policy_set, **r,
                    "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
                    "over_mlp": r["steady_steps_per_s"] / base if base else None, **info})
+      write_jsonl(rows[-1:], args.out)
+
+  if "breakdown" in args.parts:
+    for (name, _), policy in zip(runs, legged_policies):
+      print(f"legged18 {name} ({policy.precision}) update breakdown:", file=sys.stderr, flush=True)
+      r = update_breakdown(legged_config(n_env, args.legged_steps), legged18, policy)
+      rows.append({"benchmark": "ppo_breakdown", "policy": name, "precision": policy.precision, "num_envs": n_env,
+                   "policy_set": policy_set, **r, **info})
       write_jsonl(rows[-1:], args.out)
 
   if "seeds" in args.parts:
@@ -193,7 +246,8 @@ def main(argv: list[str]) -> int:
   cols = [("benchmark", "benchmark"), ("policy", "policy"), ("precision", "precision"), ("num_seeds", "seeds"),
           ("steady_steps_per_s", "env-steps/s"), ("ours_steps_per_s", "ours steps/s"),
           ("brax_steps_per_s", "brax steps/s"), ("train_over_raw", "train/raw"), ("over_mlp", "vs mlp"),
-          ("aggregate_over_one_seed", "vs 1 seed"), ("reward", "reward"), ("ours_reward", "ours reward"),
+          ("aggregate_over_one_seed", "vs 1 seed"), ("rollout_s", "rollout s"), ("epoch_s", "epoch s"),
+          ("learner_share", "learner share"), ("reward", "reward"), ("ours_reward", "ours reward"),
           ("brax_reward", "brax reward"), ("train_wall_s", "train wall s"), ("wall_s", "wall s")]
   print(format_table(rows, cols))
   return 0
