@@ -184,6 +184,8 @@ def main(argv: list[str]) -> int:
   try:  # a bad --policy-set fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
+    if legged18:
+      legged_config(n_env, args.legged_steps)
   except ConfigError as e:
     parser.error(str(e))
   info, rows = machine_info(), []
