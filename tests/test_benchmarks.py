@@ -67,6 +67,12 @@ def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(cap
   with pytest.raises(SystemExit) as e:  # a budget below one update, too
     main(["--parts", "policies", "--policies", "mlp", "--legged-steps", "100"])
   assert e.value.code == 2 and "is less than one update" in capsys.readouterr().err
+  with pytest.raises(SystemExit) as e:  # and PPO settings: an unknown name, or minibatches that do not divide
+    main(["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "minibatches=8"])
+  assert e.value.code == 2 and "unknown --ppo-set ppo option(s) minibatches" in capsys.readouterr().err
+  with pytest.raises(SystemExit) as e:
+    main(["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "num_minibatches=3"])
+  assert e.value.code == 2 and "do not split into num_minibatches = 3" in capsys.readouterr().err
 
 
 def test_table_rounds_floats_and_dashes_missing_values():

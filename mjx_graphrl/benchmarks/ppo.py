@@ -13,7 +13,9 @@ Parts (choose with --parts):
            the policies part's settings (E = 4 epochs) and at E = 1 gives the rollout (physics, policy
            forward, GAE) and the learner's time per epoch: T(E) = rollout + E * epoch.
 --policy-set KEY=VALUE overrides the legged18 policies' settings (parts policies and breakdown), e.g.
-`--policy-set separate_critic=false` to time recgcn with one tower.
+`--policy-set separate_critic=false` to time recgcn with one tower; --ppo-set KEY=VALUE their PPO
+settings, e.g. `--ppo-set num_minibatches=8` (4x larger minibatches: does the learner's time follow
+its FLOPs, or the number of steps?).
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
 after compilation far slower); wall times include everything, compile too.
 """
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.algos.ppo_run import compile_ahead
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
-from mjx_graphrl.config import parse_assignments
+from mjx_graphrl.config import build_config, parse_assignments
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import PRECISIONS, make_policy
@@ -126,10 +128,11 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
           "first_eval_s": stamps[0][1] - t0}
 
 
-def legged_config(num_envs: int, total_timesteps: int) -> PPOConfig:
-  """The legged18 runs' PPO settings (the `algo=ppo` preset's shape)."""
-  return PPOConfig(num_envs=num_envs, total_timesteps=total_timesteps, unroll_length=5, num_unrolls=16,
-                   num_minibatches=32, update_epochs=4, reward_scaling=10.0)
+def legged_config(num_envs: int, total_timesteps: int, **overrides) -> PPOConfig:
+  """The legged18 runs' PPO settings (the `algo=ppo` preset's shape), then `overrides` (--ppo-set)."""
+  base = {"num_envs": num_envs, "total_timesteps": total_timesteps, "unroll_length": 5, "num_unrolls": 16,
+          "num_minibatches": 32, "update_epochs": 4, "reward_scaling": 10.0}
+  return build_config(PPOConfig, {**base, **overrides}, "--ppo-set ppo")
 
 
 def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> dict:
@@ -172,6 +175,8 @@ def main(argv: list[str]) -> int:
                       help="policies part: one recgcn run per policy.precision")
   parser.add_argument("--policy-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
+  parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
+                      help="legged18 PPO settings (parts policies and breakdown), e.g. num_minibatches=8")
   parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
   parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
   parser.add_argument("--out", default=None, help="append JSON lines here")
@@ -183,9 +188,10 @@ def main(argv: list[str]) -> int:
   legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
   try:  # a bad --policy-set fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
+    ppo_set = parse_assignments(args.ppo_set, "--ppo-set")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
     if legged18:
-      legged_config(n_env, args.legged_steps)
+      legged_config(n_env, args.legged_steps, **ppo_set)
   except ConfigError as e:
     parser.error(str(e))
   info, rows = machine_info(), []
@@ -214,13 +220,13 @@ def main(argv: list[str]) -> int:
     print(f"legged18 raw stepping: {raw:.3e} env-steps/s", file=sys.stderr, flush=True)
     base = None
     for (name, _), policy in zip(runs, legged_policies):
-      cfg = legged_config(n_env, args.legged_steps)
+      cfg = legged_config(n_env, args.legged_steps, **ppo_set)
       print(f"legged18 {name} ({policy.precision}):", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
       if name == "mlp" and base is None:
         base = r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env,
-                   "policy_set": policy_set, **r,
+                   "policy_set": policy_set, "ppo_set": ppo_set, **r,
                    "raw_steps_per_s": raw, "train_over_raw": r["steady_steps_per_s"] / raw,
                    "over_mlp": r["steady_steps_per_s"] / base if base else None, **info})
       write_jsonl(rows[-1:], args.out)
@@ -228,9 +234,11 @@ def main(argv: list[str]) -> int:
   if "breakdown" in args.parts:
     for (name, _), policy in zip(runs, legged_policies):
       print(f"legged18 {name} ({policy.precision}) update breakdown:", file=sys.stderr, flush=True)
-      r = update_breakdown(legged_config(n_env, args.legged_steps), legged18, policy)
+      cfg = legged_config(n_env, args.legged_steps, **ppo_set)
+      r = update_breakdown(cfg, legged18, policy)
       rows.append({"benchmark": "ppo_breakdown", "policy": name, "precision": policy.precision, "num_envs": n_env,
-                   "policy_set": policy_set, **r, **info})
+                   "policy_set": policy_set, "ppo_set": ppo_set, "num_minibatches": cfg.num_minibatches, **r,
+                   **info})
       write_jsonl(rows[-1:], args.out)
 
   if "seeds" in args.parts:
