@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# How session 9's H100 numbers were run (docs/benchmarks.md, "GPU: session 9"): on the device machine,
+# from the repository root, after `../shared/tools/gpu-wheels.sh` here and with `.whl` carried:
+#   call 1: BS="4096 16384" POL="mlp recgcn" PARTS="probe:20 envs:110 pol:110 scale1:200 legged:150" bash docs/benchmarks/gpu_job.sh
+#   call 2: ENVS="legged18 ant" BS=4096 POL=recgcn PR="tf32 float32" PARTS="envs:100 legged:220 seeds:150" bash ...
+#   call 3: RUN=/tmp/none PARTS="brax:290 seeds:170 render:70" bash ...
+# The part `breakdown` (recgcn's update split three ways, docs/benchmarks.md) is for the next lease.
+# Each part NAME:SECONDS runs under `timeout SECONDS` (a part that outruns its slot is killed; the rows
+# it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
+# echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
+# steps), PR (recgcn precisions), RUN (run directory to render). One compile cache serves every part.
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
+export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
+B="python3 -m mjx_graphrl.benchmarks"
+BS=${BS:-"4096 16384"}; POL=${POL:-"mlp recgcn"}; LS=${LS:-3000000}; PR=${PR:-tf32}
+run_part() {
+  case $1 in
+    probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL' ;;
+    envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --out $OUT/envs.jsonl ;;
+    envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
+    pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
+    seg) $B policies --batch-sizes 4096 --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
+    scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null --out $OUT/scale1.jsonl --plot $OUT/scale1.png; cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; ls /tmp/scale/devices1 ;;
+    legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
+    brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
+    seeds) $B ppo --parts seeds --out $OUT/seeds.jsonl ;;
+    breakdown) for extra in "" "--policy-set separate_critic=false" "--ppo-set num_minibatches=8"; do
+        $B ppo --parts breakdown --policies recgcn --recgcn-precisions $PR $extra --out $OUT/breakdown.jsonl; done ;;
+    render) python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
+    *) echo "unknown part $1" ;;
+  esac
+}
+for p in $PARTS; do
+  n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
+  echo "=== $n (limit $s s) $(date -u +%T)"
+  ( timeout -k 5 $s bash -c "$(declare -f run_part); B='$B' BS='$BS' ENVS='$ENVS' POL='$POL' LS='$LS' PR='$PR' RUN='$RUN' OUT='$OUT' run_part $n" ) > $OUT/$n.log 2>&1
+  echo "=== $n rc $? in $(( $(date +%s) - t0 )) s"; grep '^{' $OUT/$n.log | cut -c1-400; tail -3 $OUT/$n.log | cut -c1-300
+done
