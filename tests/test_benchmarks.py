@@ -73,6 +73,9 @@ def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(cap
   with pytest.raises(SystemExit) as e:
     main(["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "num_minibatches=3"])
   assert e.value.code == 2 and "do not split into num_minibatches = 3" in capsys.readouterr().err
+  with pytest.raises(SystemExit) as e:  # the benchmark's own flags set these
+    main(["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "num_envs=8"])
+  assert e.value.code == 2 and "--ppo-set: set num_envs with --num-envs" in capsys.readouterr().err
 
 
 def test_table_rounds_floats_and_dashes_missing_values():

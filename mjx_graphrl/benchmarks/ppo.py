@@ -170,9 +170,9 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--chunks", type=int, default=10)
   parser.add_argument("--warmup-chunks", type=int, default=2)
   parser.add_argument("--policies", nargs="+", default=["mlp", "recgcn", "gcn"], choices=["mlp", "recgcn", "gcn"],
-                      help="policies part: which legged18 runs, in this order (vs mlp needs mlp first)")
+                      help="parts policies and breakdown: which legged18 runs, in this order (vs mlp needs mlp first)")
   parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
-                      help="policies part: one recgcn run per policy.precision")
+                      help="parts policies and breakdown: one recgcn run per policy.precision")
   parser.add_argument("--policy-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
@@ -186,9 +186,12 @@ def main(argv: list[str]) -> int:
   # lease, the targets' pair (mlp, recgcn) comes first.
   runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
   legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
-  try:  # a bad --policy-set fails here, before anything compiles
+  try:  # a bad --policy-set, --ppo-set or budget fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
     ppo_set = parse_assignments(args.ppo_set, "--ppo-set")
+    for key, flag in (("num_envs", "--num-envs"), ("total_timesteps", "--legged-steps")):
+      if key in ppo_set:
+        raise ConfigError(f"--ppo-set: set {key} with {flag}")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
     if legged18:
       legged_config(n_env, args.legged_steps, **ppo_set)
