@@ -193,8 +193,7 @@ def main(argv: list[str]) -> int:
       if key in ppo_set:
         raise ConfigError(f"--ppo-set: set {key} with {flag}")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
-    if legged18:
-      legged_config(n_env, args.legged_steps, **ppo_set)
+    legged_cfg = legged_config(n_env, args.legged_steps, **ppo_set) if legged18 else None
   except ConfigError as e:
     parser.error(str(e))
   info, rows = machine_info(), []
@@ -218,14 +217,12 @@ def main(argv: list[str]) -> int:
     write_jsonl(rows[-1:], args.out)
 
   if "policies" in args.parts:
-    env = legged18
-    raw = raw_steps_per_s(env, n_env)
+    raw = raw_steps_per_s(legged18, n_env)
     print(f"legged18 raw stepping: {raw:.3e} env-steps/s", file=sys.stderr, flush=True)
     base = None
     for (name, _), policy in zip(runs, legged_policies):
-      cfg = legged_config(n_env, args.legged_steps, **ppo_set)
       print(f"legged18 {name} ({policy.precision}):", file=sys.stderr, flush=True)
-      r = train_timed(cfg, env, policy, args.chunks, args.warmup_chunks)
+      r = train_timed(legged_cfg, legged18, policy, args.chunks, args.warmup_chunks)
       if name == "mlp" and base is None:
         base = r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_legged18", "policy": name, "precision": policy.precision, "num_envs": n_env,
@@ -237,10 +234,9 @@ def main(argv: list[str]) -> int:
   if "breakdown" in args.parts:
     for (name, _), policy in zip(runs, legged_policies):
       print(f"legged18 {name} ({policy.precision}) update breakdown:", file=sys.stderr, flush=True)
-      cfg = legged_config(n_env, args.legged_steps, **ppo_set)
-      r = update_breakdown(cfg, legged18, policy)
+      r = update_breakdown(legged_cfg, legged18, policy)
       rows.append({"benchmark": "ppo_breakdown", "policy": name, "precision": policy.precision, "num_envs": n_env,
-                   "policy_set": policy_set, "ppo_set": ppo_set, "num_minibatches": cfg.num_minibatches, **r,
+                   "policy_set": policy_set, "ppo_set": ppo_set, "num_minibatches": legged_cfg.num_minibatches, **r,
                    **info})
       write_jsonl(rows[-1:], args.out)
 
