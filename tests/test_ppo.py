@@ -124,6 +124,20 @@ def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
 
 
+def test_remat_recomputes_the_same_recurrent_gradients():
+  env = CueProbe(length=4, memory=True)
+  runs = [train_probe(env, "recgcn", updates=2, remat=remat)[:2] for remat in (False, True)]
+  (state, m), (state_remat, m_remat) = runs
+  for k in ("loss", "approx_kl", "entropy"):
+    np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_remat[k]), rtol=1e-5, atol=1e-6)
+  moved = False
+  for a, b, a0 in zip(*(jax.tree_util.tree_leaves(s.params) for s in (state, state_remat,
+                        train_probe(env, "recgcn", updates=1)[0]))):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+    moved |= not np.allclose(np.asarray(a), np.asarray(a0))
+  assert moved  # the second update changed the params, so the comparison covers its gradients
+
+
 def test_non_finite_updates_are_skipped():
   env = CueProbe(length=1, nan_reward=True)
   state, metrics, _ = train_probe(env, "mlp", updates=2)

@@ -24,3 +24,5 @@ distribution: tanh_normal
 num_seeds: 1
 num_evals: 10
 eval_envs: 128
+# Recurrent policies: recompute each BPTT step in the backward pass instead of storing its activations.
+remat: false

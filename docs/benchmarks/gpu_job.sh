@@ -4,7 +4,9 @@
 #   call 1: BS="4096 16384" POL="mlp recgcn" PARTS="probe:20 envs:110 pol:110 scale1:200 legged:150" bash docs/benchmarks/gpu_job.sh
 #   call 2: ENVS="legged18 ant" BS=4096 POL=recgcn PR="tf32 float32" PARTS="envs:100 legged:220 seeds:150" bash ...
 #   call 3: RUN=/tmp/none PARTS="brax:290 seeds:170 render:70" bash ...
-# The part `breakdown` (recgcn's update split three ways, docs/benchmarks.md) is for the next lease.
+# Session 10: parts egl (rendering with GLVND's libEGL carried in .whl/egl, see egl_env), prof (a kernel
+# profile of one legged18 update per POLICY:PRECISION in PROF, docs/benchmarks/profile_update.py) and lvm
+# (docs/benchmarks/learner_vs_micro.py at 4096 envs).
 # Each part NAME:SECONDS runs under `timeout SECONDS` (a part that outruns its slot is killed; the rows
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
@@ -13,10 +15,17 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
 BS=${BS:-"4096 16384"}; POL=${POL:-"mlp recgcn"}; LS=${LS:-3000000}; PR=${PR:-tf32}
+# The GPU image has the driver's libEGL_nvidia but not GLVND's loader libEGL.so.1: use the one carried in
+# .whl/egl (Debian's libegl1, libglvnd0, libopengl0), and name the NVIDIA vendor library if the image
+# has no vendor file for it.
+egl_env() {
+  export LD_LIBRARY_PATH=$PWD/.whl/egl${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH} MUJOCO_GL=egl
+  ls /usr/share/glvnd/egl_vendor.d/*nvidia* >/dev/null 2>&1 || export __EGL_VENDOR_LIBRARY_FILENAMES=$PWD/.whl/egl/10_nvidia.json
+}
 run_part() {
   case $1 in
     probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL' ;;
-    envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --out $OUT/envs.jsonl ;;
+    envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --steps-per-call ${SPC:-100} --out $OUT/envs.jsonl ;;
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes 4096 --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
@@ -26,13 +35,18 @@ run_part() {
     seeds) $B ppo --parts seeds --out $OUT/seeds.jsonl ;;
     breakdown) for extra in "" "--policy-set separate_critic=false" "--ppo-set num_minibatches=8"; do
         $B ppo --parts breakdown --policies recgcn --recgcn-precisions $PR $extra --out $OUT/breakdown.jsonl; done ;;
-    render) python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
+    egl) cat /etc/os-release | head -2; echo "caps=$NVIDIA_DRIVER_CAPABILITIES"; ls /usr/share/glvnd/egl_vendor.d/ 2>&1; ls /usr/lib/x86_64-linux-gnu | grep -i -E 'nvidia-(egl|gl)|EGL' ; egl_env
+        python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 100 && ls -la $OUT/random.gif ;;
+    prof) while read -r pol prec js; do [ -z "$js" ] && js="{}"; [ -n "$pol" ] && python3 docs/benchmarks/profile_update.py $OUT/profiles.jsonl $pol $prec "$js"; done <<< "${PROF:-recgcn tf32}" ;;
+    lvm) python3 docs/benchmarks/learner_vs_micro.py 4096 ;;
+    render) egl_env; python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
     *) echo "unknown part $1" ;;
   esac
 }
+export PROF SPC  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"
-  ( timeout -k 5 $s bash -c "$(declare -f run_part); B='$B' BS='$BS' ENVS='$ENVS' POL='$POL' LS='$LS' PR='$PR' RUN='$RUN' OUT='$OUT' run_part $n" ) > $OUT/$n.log 2>&1
+  ( timeout -k 5 $s bash -c "$(declare -f egl_env run_part); B='$B' BS='$BS' ENVS='$ENVS' POL='$POL' LS='$LS' PR='$PR' RUN='$RUN' OUT='$OUT' run_part $n" ) > $OUT/$n.log 2>&1
   echo "=== $n rc $? in $(( $(date +%s) - t0 )) s"; grep '^{' $OUT/$n.log | cut -c1-400; tail -3 $OUT/$n.log | cut -c1-300
 done

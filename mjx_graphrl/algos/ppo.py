@@ -83,6 +83,9 @@ class PPOConfig:
   """Evaluations (and checkpoints) during training; the outer loop runs jitted chunks in between."""
   eval_envs: int = 128
   """Episodes per evaluation."""
+  remat: bool = False
+  """Recurrent policies: recompute each BPTT step's activations in the backward pass (jax.checkpoint)
+  instead of storing them for the whole sequence; costs one more forward pass, saves memory traffic."""
 
   def __post_init__(self):
     ints = ("total_timesteps", "num_envs", "unroll_length", "num_unrolls", "num_minibatches", "update_epochs",
@@ -227,7 +230,8 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
       new_h, out = batched_apply(params, normalized(stats, o), h)
       return reset_hidden(policy, new_h, d), out
     time_major = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (obs, done))
-    _, out = jax.lax.scan(step, h0, time_major)
+    # prevent_cse=False: inside a scan, CSE cannot undo the recomputation (jax.checkpoint's docs).
+    _, out = jax.lax.scan(jax.checkpoint(step, prevent_cse=False) if cfg.remat else step, h0, time_major)
     return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), out)
 
   def loss_fn(params, stats, batch):

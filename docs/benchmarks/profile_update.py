@@ -1,0 +1,103 @@
+"""Where one legged18 PPO update spends its GPU time: a jax.profiler trace of steady updates, summed.
+
+  python docs/benchmarks/profile_update.py OUT.jsonl [POLICY] [PRECISION] ['{"policy": {...}, "ppo": {...}}']
+
+Builds `benchmarks ppo`'s legged18 update (4096 envs, unroll 5 x 16, 32 minibatches, 4 epochs, plus the
+JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU), warms it up, traces two
+updates and sums the device's kernel time per kernel name and per kind of kernel (matmul,
+copy/transpose, the rest). Appends one JSON line to OUT.jsonl; with HLO=1 in the environment also
+writes hlo_<policy>.txt.gz (the optimized HLO) beside it. (On the GPU a kernel's `hlo_op` names its
+command buffer, not its fusion: hence kernel names.)
+"""
+import collections
+import glob
+import gzip
+import json
+import os
+import sys
+import tempfile
+import time
+
+import jax
+
+from mjx_graphrl.algos.ppo import make_train
+from mjx_graphrl.benchmarks.ppo import legged_config
+from mjx_graphrl.envs import make_env
+from mjx_graphrl.policies import make_policy
+
+
+def kind(kernel: str) -> str:
+  k = kernel.lower()
+  if any(s in k for s in ("gemm", "xmma", "cutlass", "cublas", "matmul", "triton_dot", "dot")):
+    return "matmul"
+  if any(s in k for s in ("memcpy", "memset", "copy", "transpose")):
+    return "copy/transpose"
+  return "other"
+
+
+out_path = sys.argv[1]
+name = sys.argv[2] if len(sys.argv) > 2 else "recgcn"
+precision = sys.argv[3] if len(sys.argv) > 3 else "tf32"
+extra = json.loads(sys.argv[4]) if len(sys.argv) > 4 else {}
+os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
+env = make_env("legged18")
+policy = make_policy(name, env, precision=precision, **extra.get("policy", {}))
+cfg = legged_config(int(os.environ.get("NUM_ENVS", 4096)), 10**9, **extra.get("ppo", {}))
+fns = make_train(cfg, env, policy)
+update = jax.jit(lambda s: fns.update(s)[0])
+state = jax.jit(fns.init)(jax.random.PRNGKey(0))
+compiled = update.lower(state).compile()
+if os.environ.get("HLO") == "1":
+  with gzip.open(os.path.join(os.path.dirname(os.path.abspath(out_path)), f"hlo_{name}.txt.gz"), "wt") as f:
+    f.write(compiled.as_text())
+times = []
+for _ in range(4):  # the H100's slow start is over within a few multi-second calls
+  t = time.perf_counter()
+  state = jax.block_until_ready(compiled(state))
+  times.append(time.perf_counter() - t)
+trace_dir = tempfile.mkdtemp()
+t = time.perf_counter()
+with jax.profiler.trace(trace_dir):
+  for _ in range(2):
+    state = jax.block_until_ready(compiled(state))
+traced_s = (time.perf_counter() - t) / 2
+
+by_op, by_kind = collections.defaultdict(lambda: [0.0, 0, ""]), collections.Counter()
+spans, busy = [], 0.0
+on_gpu = jax.default_backend() == "gpu"
+device_plane = "/device:GPU" if on_gpu else "/host:CPU"
+for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=True):
+  for plane in jax.profiler.ProfileData.from_file(path).planes:
+    if not plane.name.startswith(device_plane):
+      continue
+    for line in plane.lines:
+      if on_gpu and "stream" not in line.name.lower():  # kernels and copies sit on the stream lines
+        continue
+      for ev in line.events:
+        stats = dict(ev.stats)
+        if not on_gpu and "hlo_op" not in stats:  # a CPU trace (to try the script): XLA's ops only
+          continue
+        op = ev.name if on_gpu else str(stats["hlo_op"])
+        ms = ev.duration_ns / 1e6
+        row = by_op[op]
+        row[0] += ms
+        row[1] += 1
+        row[2] = row[2] or str(stats.get("hlo_op", ""))[:60]
+        by_kind[kind(ev.name)] += ms
+        busy += ms
+        spans.append((ev.start_ns, ev.start_ns + ev.duration_ns))
+wall_ms = (max(e for _, e in spans) - min(s for s, _ in spans)) / 1e6 if spans else float("nan")
+top = sorted(by_op.items(), key=lambda kv: -kv[1][0])[:40]
+result = {
+  "policy": name, "precision": precision, "extra": extra, "device": str(jax.devices()[0].device_kind),
+  "jax": jax.__version__, "untraced_update_s": times, "traced_update_s": traced_s,
+  "kernel_ms_per_update": busy / 2, "trace_span_ms_per_update": wall_ms / 2, "kernels_per_update": len(spans) / 2,
+  "by_kind_ms_per_update": {k: v / 2 for k, v in by_kind.items()},
+  "top_ops": [{"op": op, "ms_per_update": ms / 2, "calls_per_update": n / 2, "hlo_op": kern}
+              for op, (ms, n, kern) in top],
+}
+with open(out_path, "a") as f:
+  f.write(json.dumps(result) + "\n")
+print(json.dumps({k: v for k, v in result.items() if k != "top_ops"}))
+for r in result["top_ops"][:25]:
+  print(f"{r['ms_per_update']:9.1f} ms {r['calls_per_update']:8.0f}x  {r['op'][:70]:70s} {r['hlo_op'][:40]}")
