@@ -260,8 +260,9 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
     raise RuntimeError(
       f"render: MuJoCo could not open an offscreen GL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {e}. "
       "On a CPU machine: apt-get install -y libosmesa6 and MUJOCO_GL=osmesa; on an NVIDIA GPU: MUJOCO_GL=egl "
-      "and the GLVND EGL loader libEGL.so.1 (apt-get install -y libegl1; the driver brings only "
-      "libEGL_nvidia); set MUJOCO_GL before anything imports mujoco") from e
+      "and GLVND's loaders libEGL.so.1 and libOpenGL.so.0 (apt-get install -y libegl1 libopengl0; the driver "
+      "brings only libEGL_nvidia; the README's 'Notebooks, studies and videos' says how without root); "
+      "set MUJOCO_GL before anything imports mujoco") from e
   segments = env.spec.num_segments
   camera = mujoco.MjvCamera()
   camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
