@@ -27,5 +27,6 @@ algo:
   num_seeds: 1
   num_evals: 20
   eval_envs: 16
+  remat: false
 env:
   episode_length: 200

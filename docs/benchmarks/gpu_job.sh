@@ -28,7 +28,7 @@ run_part() {
     envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --steps-per-call ${SPC:-100} --out $OUT/envs.jsonl ;;
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
-    seg) $B policies --batch-sizes 4096 --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
+    seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
     scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null --out $OUT/scale1.jsonl --plot $OUT/scale1.png; cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; ls /tmp/scale/devices1 ;;
     legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
     brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
@@ -43,7 +43,7 @@ run_part() {
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"
