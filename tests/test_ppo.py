@@ -124,14 +124,15 @@ def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
 
 
-def test_remat_recomputes_the_same_recurrent_gradients():
+@pytest.mark.parametrize("option", ["remat", "unroll_bptt"])
+def test_remat_and_unrolled_bptt_give_the_same_recurrent_gradients(option):
   env = CueProbe(length=4, memory=True)
-  runs = [train_probe(env, "recgcn", updates=2, remat=remat)[:2] for remat in (False, True)]
-  (state, m), (state_remat, m_remat) = runs
+  runs = [train_probe(env, "recgcn", updates=2, **{option: on})[:2] for on in (False, True)]
+  (state, m), (state_on, m_on) = runs
   for k in ("loss", "approx_kl", "entropy"):
-    np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_remat[k]), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_on[k]), rtol=1e-5, atol=1e-6)
   moved = False
-  for a, b, a0 in zip(*(jax.tree_util.tree_leaves(s.params) for s in (state, state_remat,
+  for a, b, a0 in zip(*(jax.tree_util.tree_leaves(s.params) for s in (state, state_on,
                         train_probe(env, "recgcn", updates=1)[0]))):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
     moved |= not np.allclose(np.asarray(a), np.asarray(a0))

@@ -24,5 +24,7 @@ distribution: tanh_normal
 num_seeds: 1
 num_evals: 10
 eval_envs: 128
-# Recurrent policies: recompute each BPTT step in the backward pass instead of storing its activations.
+# Recurrent policies: recompute each BPTT step in the backward pass instead of storing its activations;
+# unroll the replay's steps in the compiled program instead of looping (no loop-carried stored activations).
 remat: false
+unroll_bptt: false

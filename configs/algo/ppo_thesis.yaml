@@ -28,5 +28,6 @@ algo:
   num_evals: 20
   eval_envs: 16
   remat: false
+  unroll_bptt: false
 env:
   episode_length: 200

@@ -86,6 +86,10 @@ class PPOConfig:
   remat: bool = False
   """Recurrent policies: recompute each BPTT step's activations in the backward pass (jax.checkpoint)
   instead of storing them for the whole sequence; costs one more forward pass, saves memory traffic."""
+  unroll_bptt: bool = False
+  """Recurrent policies: unroll the loss's replay of each sequence in the compiled program (lax.scan's
+  unroll) instead of looping over its steps: no loop-carried buffers of stored activations (which XLA
+  zero-fills and copies before every minibatch), a longer compile."""
 
   def __post_init__(self):
     ints = ("total_timesteps", "num_envs", "unroll_length", "num_unrolls", "num_minibatches", "update_epochs",
@@ -231,7 +235,8 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
       return reset_hidden(policy, new_h, d), out
     time_major = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (obs, done))
     # prevent_cse=False: inside a scan, CSE cannot undo the recomputation (jax.checkpoint's docs).
-    _, out = jax.lax.scan(jax.checkpoint(step, prevent_cse=False) if cfg.remat else step, h0, time_major)
+    _, out = jax.lax.scan(jax.checkpoint(step, prevent_cse=False) if cfg.remat else step, h0, time_major,
+                          unroll=length if cfg.unroll_bptt else 1)
     return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), out)
 
   def loss_fn(params, stats, batch):
