@@ -4,20 +4,25 @@
 #   call 1: BS="4096 16384" POL="mlp recgcn" PARTS="probe:20 envs:110 pol:110 scale1:200 legged:150" bash docs/benchmarks/gpu_job.sh
 #   call 2: ENVS="legged18 ant" BS=4096 POL=recgcn PR="tf32 float32" PARTS="envs:100 legged:220 seeds:150" bash ...
 #   call 3: RUN=/tmp/none PARTS="brax:290 seeds:170 render:70" bash ...
-# Session 10: parts egl (rendering with GLVND's libEGL carried in .whl/egl, see egl_env), prof (a kernel
-# profile of one legged18 update per POLICY:PRECISION in PROF, docs/benchmarks/profile_update.py) and lvm
-# (docs/benchmarks/learner_vs_micro.py at 4096 envs).
+# Session 10 (H200): PROF="recgcn:tf32 mlp:float32" PARTS="probe:20 egl:60 prof:330 lvm:140" bash ... (prof
+# then took POLICY:PRECISION pairs). Parts added then: egl (rendering with GLVND's loaders carried in
+# .whl/egl, see egl_env), prof (docs/benchmarks/profile_update.py once per line "POLICY PRECISION [JSON]"
+# of PROF) and lvm (docs/benchmarks/learner_vs_micro.py at 4096 envs).
 # Each part NAME:SECONDS runs under `timeout SECONDS` (a part that outruns its slot is killed; the rows
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
-# steps), PR (recgcn precisions), RUN (run directory to render). One compile cache serves every part.
+# steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
+# (batch sizes of seg), PROF (above). One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
 BS=${BS:-"4096 16384"}; POL=${POL:-"mlp recgcn"}; LS=${LS:-3000000}; PR=${PR:-tf32}
-# The GPU image has the driver's libEGL_nvidia but not GLVND's loader libEGL.so.1: use the one carried in
-# .whl/egl (Debian's libegl1, libglvnd0, libopengl0), and name the NVIDIA vendor library if the image
-# has no vendor file for it.
+# The GPU image has the driver's libEGL_nvidia but none of GLVND's loaders (libEGL.so.1, libOpenGL.so.0):
+# use those carried in .whl/egl (Debian's libegl1, libglvnd0, libopengl0), and name the NVIDIA vendor
+# library if the image has no vendor file for it. Session 10 made .whl/egl here: `apt-get download libegl1
+# libglvnd0 libopengl0 libgl1 libglx0`, `dpkg -x` each, then copied (following links) libEGL.so.1,
+# libGLdispatch.so.0, libOpenGL.so.0, libGL.so.1 and libGLX.so.0 (the last two perhaps unneeded) and wrote
+# 10_nvidia.json: {"file_format_version": "1.0.0", "ICD": {"library_path": "libEGL_nvidia.so.0"}}.
 egl_env() {
   export LD_LIBRARY_PATH=$PWD/.whl/egl${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH} MUJOCO_GL=egl
   ls /usr/share/glvnd/egl_vendor.d/*nvidia* >/dev/null 2>&1 || export __EGL_VENDOR_LIBRARY_FILENAMES=$PWD/.whl/egl/10_nvidia.json

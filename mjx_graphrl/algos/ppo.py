@@ -89,7 +89,7 @@ class PPOConfig:
   unroll_bptt: bool = False
   """Recurrent policies: unroll the loss's replay of each sequence in the compiled program (lax.scan's
   unroll) instead of looping over its steps: no loop-carried buffers of stored activations (which XLA
-  zero-fills and copies before every minibatch), a longer compile."""
+  zero-filled and copied before every minibatch on the GPU), a longer compile."""
 
   def __post_init__(self):
     ints = ("total_timesteps", "num_envs", "unroll_length", "num_unrolls", "num_minibatches", "update_epochs",
