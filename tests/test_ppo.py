@@ -124,19 +124,20 @@ def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("option", ["remat", "unroll_bptt"])
-def test_remat_and_unrolled_bptt_give_the_same_recurrent_gradients(option):
+def test_remat_and_unrolled_bptt_give_the_same_recurrent_gradients():
   env = CueProbe(length=4, memory=True)
-  runs = [train_probe(env, "recgcn", updates=2, **{option: on})[:2] for on in (False, True)]
-  (state, m), (state_on, m_on) = runs
-  for k in ("loss", "approx_kl", "entropy"):
-    np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_on[k]), rtol=1e-5, atol=1e-6)
-  moved = False
-  for a, b, a0 in zip(*(jax.tree_util.tree_leaves(s.params) for s in (state, state_on,
-                        train_probe(env, "recgcn", updates=1)[0]))):
-    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
-    moved |= not np.allclose(np.asarray(a), np.asarray(a0))
-  assert moved  # the second update changed the params, so the comparison covers its gradients
+  state, m, _ = train_probe(env, "recgcn", updates=2)
+  policy = make_policy("recgcn", env, hidden_size=16)
+  init = make_train(PPOConfig(**{**PROBE, "total_timesteps": 64 * 4}), env, policy).init(jax.random.PRNGKey(0))
+  leaves = lambda s: [np.asarray(x) for x in jax.tree_util.tree_leaves(s.params)]  # noqa: E731
+  # the updates moved the params, so equal params below mean equal gradients, not two no-ops
+  assert any(not np.allclose(a, a0) for a, a0 in zip(leaves(state), leaves(init)))
+  for option in ("remat", "unroll_bptt"):
+    state_on, m_on, _ = train_probe(env, "recgcn", updates=2, **{option: True})
+    for k in ("loss", "approx_kl", "entropy"):
+      np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_on[k]), rtol=1e-5, atol=1e-6, err_msg=option)
+    for a, b in zip(leaves(state), leaves(state_on)):
+      np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=option)
 
 
 def test_non_finite_updates_are_skipped():
