@@ -236,7 +236,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     time_major = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (obs, done))
     # prevent_cse=False: inside a scan, CSE cannot undo the recomputation (jax.checkpoint's docs).
     _, out = jax.lax.scan(jax.checkpoint(step, prevent_cse=False) if cfg.remat else step, h0, time_major,
-                          unroll=length if cfg.unroll_bptt else 1)
+                          unroll=cfg.unroll_bptt)  # True: all unroll_length steps
     return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), out)
 
   def loss_fn(params, stats, batch):
