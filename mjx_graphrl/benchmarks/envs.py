@@ -56,14 +56,14 @@ def make_stepper(env, batch_size: int, steps_per_call: int):
 
 
 def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
-          timed_calls: int) -> dict:
+          timed_calls: int, min_warmup_calls: int = 50) -> dict:
   env = make_bench_env(name)
   init, call = make_stepper(env, batch_size, steps_per_call)
   t = time.perf_counter()
   carry = jax.block_until_ready(init(jax.random.PRNGKey(0)))
   reset_s = time.perf_counter() - t
-  timing = time_steady(call, carry, window=window, max_warmup_calls=max_warmup_calls,
-                       timed_calls=timed_calls)
+  timing = time_steady(call, carry, window=window, min_warmup_calls=min_warmup_calls,
+                       max_warmup_calls=max_warmup_calls, timed_calls=timed_calls)
   steps = batch_size * steps_per_call
   return {
     "benchmark": "envs", "env": name, "batch_size": batch_size, "steps_per_call": steps_per_call,
@@ -85,10 +85,16 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")
   parser.add_argument("--steps-per-call", type=int, default=100, help="env steps per jitted call")
   parser.add_argument("--window", type=int, default=10, help="calls per warm-up window")
+  # Fewer calls at big batches: one call of 65536 envs x 100 steps takes seconds, so the warm-up
+  # (two agreeing windows) is over in fewer calls than at 4096 envs.
+  parser.add_argument("--min-warmup-calls", type=int, default=50)
   parser.add_argument("--max-warmup-calls", type=int, default=400)
   parser.add_argument("--timed-calls", type=int, default=20)
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
+  if not 1 <= args.min_warmup_calls <= args.max_warmup_calls:
+    parser.error(f"--min-warmup-calls must be in 1..--max-warmup-calls ({args.max_warmup_calls}), "
+                 f"got {args.min_warmup_calls}")
   names = split_list(args.envs)
   try:
     sizes = [int(b) for b in split_list(args.batch_sizes)]
@@ -99,7 +105,7 @@ def main(argv: list[str]) -> int:
   for batch_size in sizes:
     for name in names:
       row = {**bench(name, batch_size, args.steps_per_call, args.window, args.max_warmup_calls,
-                     args.timed_calls), **info}
+                     args.timed_calls, args.min_warmup_calls), **info}
       rows.append(row)
       write_jsonl([row], args.out)
   # Each creature's steady rate relative to Brax's ant at the same batch size.
