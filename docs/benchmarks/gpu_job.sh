@@ -12,7 +12,8 @@
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
-# (batch sizes of seg), EARGS (more flags of envs), PROF (above). One compile cache serves every part.
+# (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SARGS (the study part),
+# SCSET (more --set overrides of scale1). One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
@@ -34,7 +35,7 @@ run_part() {
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
-    scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null --out $OUT/scale1.jsonl --plot $OUT/scale1.png; cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; ls /tmp/scale/devices1 ;;
+    scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null $SCSET --out $OUT/scale1.jsonl --plot $OUT/scale1.png; cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; ls /tmp/scale/devices1 ;;
     legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
     brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
     seeds) $B ppo --parts seeds --out $OUT/seeds.jsonl ;;
@@ -45,10 +46,14 @@ run_part() {
     prof) while read -r pol prec js; do [ -z "$js" ] && js="{}"; [ -n "$pol" ] && python3 docs/benchmarks/profile_update.py $OUT/profiles.jsonl $pol $prec "$js"; done <<< "${PROF:-recgcn tf32}" ;;
     lvm) python3 docs/benchmarks/learner_vs_micro.py 4096 ;;
     render) egl_env; python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
+    study) # STUDY at full scale (SARGS: more flags), stopped by SIGINT after SS s (what was finished is
+        # kept), its results folder packed into one file (only a few files come back from $OUT).
+        timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
+        tar czf $OUT/study_$STUDY.tgz -C /tmp/studies $STUDY; ls -la $OUT/study_$STUDY.tgz ;;
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC SEGBS EARGS  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"
