@@ -109,6 +109,20 @@ def test_bad_names_exit_2():
     assert "\n" not in result.stderr.strip()  # one line, no traceback
 
 
+def test_ctrl_c_gives_one_line_and_exit_130(monkeypatch, capsys, tmp_path):
+  from mjx_graphrl.studies import __main__ as cli
+  from mjx_graphrl.studies import consensus
+
+  def interrupted(*args, **kwargs):
+    raise KeyboardInterrupt
+
+  monkeypatch.setattr(consensus, "run", interrupted)
+  assert cli.main(["consensus", "--out", str(tmp_path)]) == 130
+  err = capsys.readouterr().err.strip()
+  assert err.startswith(f"interrupted: the PPO runs that finished are kept under {tmp_path}/consensus/runs/")
+  assert "\n" not in err
+
+
 def test_locomotion_runs_the_chosen_experiments_in_order():
   from mjx_graphrl.errors import ConfigError
   from mjx_graphrl.studies.locomotion import EXPERIMENTS, settings

@@ -47,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
+  except KeyboardInterrupt:  # Ctrl-C (or SIGINT from a time limit): a line, not a traceback
+    print(f"interrupted: the PPO runs that finished are kept under {args.out}/{args.name}/runs/ and the same "
+          "command reuses them (an unfinished run starts over)", file=sys.stderr)
+    return 130
   return 0
 
 
