@@ -3,8 +3,10 @@
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -109,18 +111,22 @@ def test_bad_names_exit_2():
     assert "\n" not in result.stderr.strip()  # one line, no traceback
 
 
-def test_ctrl_c_gives_one_line_and_exit_130(monkeypatch, capsys, tmp_path):
-  from mjx_graphrl.studies import __main__ as cli
-  from mjx_graphrl.studies import consensus
-
-  def interrupted(*args, **kwargs):
-    raise KeyboardInterrupt
-
-  monkeypatch.setattr(consensus, "run", interrupted)
-  assert cli.main(["consensus", "--out", str(tmp_path)]) == 130
-  err = capsys.readouterr().err.strip()
-  assert err.startswith(f"interrupted: the PPO runs that finished are kept under {tmp_path}/consensus/runs/")
-  assert "\n" not in err
+def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):
+  """SIGINT while the imitation's jitted calls run: one line and exit 130, no traceback and no crash
+  (exiting with a call in flight once ended in SIGSEGV)."""
+  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  proc = subprocess.Popen([sys.executable, "-m", "mjx_graphrl.studies", "consensus", "--out", str(tmp_path)],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+  deadline = time.monotonic() + 120
+  while not (tmp_path / "consensus").is_dir() and proc.poll() is None and time.monotonic() < deadline:
+    time.sleep(0.2)  # the study makes its folder, then compiles and runs the imitation
+  time.sleep(4)
+  proc.send_signal(signal.SIGINT)
+  _, err = proc.communicate(timeout=120)
+  assert proc.returncode == 130, err[-2000:]
+  assert "Traceback" not in err
+  assert err.strip().splitlines()[-1].startswith(
+    f"interrupted: the PPO runs that finished are kept under {tmp_path}/consensus/runs/"), err[-2000:]
 
 
 def test_locomotion_runs_the_chosen_experiments_in_order():

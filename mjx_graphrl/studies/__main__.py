@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from mjx_graphrl.config import parse_assignments
@@ -55,4 +56,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-  sys.exit(main())
+  code = main()
+  if code == 130:
+    # Ctrl-C can land while XLA still compiles or runs a call; the interpreter's normal teardown then
+    # crashed (SIGSEGV, jax 0.10.2, CPU). Everything is written by now (runs save their own checkpoints),
+    # so leave without it.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+  sys.exit(code)
