@@ -85,9 +85,9 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")
   parser.add_argument("--steps-per-call", type=int, default=100, help="env steps per jitted call")
   parser.add_argument("--window", type=int, default=10, help="calls per warm-up window")
-  # Fewer calls at big batches: one call of 65536 envs x 100 steps takes seconds, so the warm-up
-  # (two agreeing windows) is over in fewer calls than at 4096 envs.
-  parser.add_argument("--min-warmup-calls", type=int, default=50)
+  # Lower it at big batches: one call of 65536 envs x 100 steps takes seconds, and 50 of them would
+  # take most of a GPU slot.
+  parser.add_argument("--min-warmup-calls", type=int, default=50, help="warm-up calls before timing, at least")
   parser.add_argument("--max-warmup-calls", type=int, default=400)
   parser.add_argument("--timed-calls", type=int, default=20)
   parser.add_argument("--out", default=None, help="append JSON lines here")
