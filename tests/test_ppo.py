@@ -70,10 +70,14 @@ def test_tanh_normal_log_prob_is_the_change_of_variables():
     float(jnp.sum(jnorm.logpdf(raw, mean, jnp.exp(log_std)))), rel=1e-5)
 
 
-def train_probe(env, policy_name, updates, seed=0, **overrides):
+def probe_fns(env, policy_name, updates, **overrides):
   cfg = PPOConfig(**{**PROBE, **overrides, "total_timesteps": updates * 64 * 4})
   policy = make_policy(policy_name, env, **({"hidden_size": 16} if policy_name != "mlp" else {}))
-  fns = make_train(cfg, env, policy)
+  return make_train(cfg, env, policy)
+
+
+def train_probe(env, policy_name, updates, seed=0, **overrides):
+  fns = probe_fns(env, policy_name, updates, **overrides)
   state, metrics = jax.jit(fns.train)(jax.random.PRNGKey(seed))
   return state, metrics, jax.jit(fns.evaluate)(state, jax.random.PRNGKey(99))
 
@@ -127,8 +131,7 @@ def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
 def test_remat_and_unrolled_bptt_give_the_same_recurrent_gradients():
   env = CueProbe(length=4, memory=True)
   state, m, _ = train_probe(env, "recgcn", updates=2)
-  policy = make_policy("recgcn", env, hidden_size=16)
-  init = make_train(PPOConfig(**{**PROBE, "total_timesteps": 64 * 4}), env, policy).init(jax.random.PRNGKey(0))
+  init = probe_fns(env, "recgcn", updates=2).init(jax.random.PRNGKey(0))  # train_probe's seed-0 start
   leaves = lambda s: [np.asarray(x) for x in jax.tree_util.tree_leaves(s.params)]  # noqa: E731
   # the updates moved the params, so equal params below mean equal gradients, not two no-ops
   assert any(not np.allclose(a, a0) for a, a0 in zip(leaves(state), leaves(init)))
