@@ -56,7 +56,7 @@ def make_stepper(env, batch_size: int, steps_per_call: int):
 
 
 def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
-          timed_calls: int, min_warmup_calls: int = 50) -> dict:
+          timed_calls: int, min_warmup_calls: int) -> dict:
   env = make_bench_env(name)
   init, call = make_stepper(env, batch_size, steps_per_call)
   t = time.perf_counter()
