@@ -3,6 +3,7 @@ flight (so a checkpoint is written whole), a second press aborts at once."""
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -32,3 +33,12 @@ class StopRequest:
   def __exit__(self, *exc) -> None:
     if self._previous is not None:
       signal.signal(signal.SIGINT, self._previous)
+
+
+def exit_skipping_teardown(code: int) -> None:
+  """Flush and leave at once, without the interpreter's teardown: after Ctrl-C lands while XLA still
+  compiles or runs a call, that teardown crashed (SIGSEGV, jax 0.10.2, CPU). Only for exits after
+  everything worth keeping is written."""
+  sys.stdout.flush()
+  sys.stderr.flush()
+  os._exit(code)

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+import signal
+import subprocess
+import sys
 
 import pytest
+from conftest import FAST_COMPILE, ROOT
 
 from mjx_graphrl.benchmarks.ppo import brax_steady_sps
 
@@ -137,3 +143,24 @@ def test_scaling_rejects_bad_input_before_training(tmp_path):
       main(["--devices", "1", "--run-root", str(tmp_path / "r")])
     assert e.value.code == 2
   assert not (tmp_path / "r").exists()  # nothing ran
+
+
+def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):
+  """SIGINT after the first row, while the next is timed: that row stays in --out, the exit is 130
+  with one line and no traceback (exiting with a jitted call in flight once crashed with SIGSEGV)."""
+  out = tmp_path / "rows.jsonl"
+  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  proc = subprocess.Popen(
+    [sys.executable, "-m", "mjx_graphrl.benchmarks", "consensus", "--sizes", "6", "--batch-sizes", "4", "4096",
+     "--topologies", "complete", "--steps-per-call", "50", "--timed-calls", "20", "--out", str(out)],
+    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+  first = ""
+  while not first.startswith("{") and proc.poll() is None:
+    first = proc.stdout.readline()  # the first row's JSON line; the second row then compiles and runs
+  proc.send_signal(signal.SIGINT)
+  _, err = proc.communicate(timeout=120)
+  assert proc.returncode == 130, err[-2000:]
+  assert "Traceback" not in err
+  assert err.strip().splitlines()[-1].startswith("interrupted: the JSON rows printed above are kept"), err[-2000:]
+  rows = [json.loads(line) for line in out.read_text().splitlines()]
+  assert [r["num_envs"] for r in rows] == [4] and json.loads(first) == rows[0]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from mjx_graphrl.interrupt import exit_skipping_teardown
+
 # name -> module with a `main(argv)`.
 BENCHMARKS = {
   "consensus": "mjx_graphrl.benchmarks.consensus",
@@ -23,8 +25,16 @@ def main(argv: list[str]) -> int:
   if name not in BENCHMARKS:
     print(f"error: unknown benchmark '{name}'; valid choices: {', '.join(BENCHMARKS)}", file=sys.stderr)
     return 2
-  return importlib.import_module(BENCHMARKS[name]).main(argv[1:]) or 0
+  try:
+    return importlib.import_module(BENCHMARKS[name]).main(argv[1:]) or 0
+  except KeyboardInterrupt:  # Ctrl-C (or SIGINT from a time limit): a line, not a traceback
+    print("interrupted: the JSON rows printed above are kept (and appended to --out, when given)",
+          file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":
-  sys.exit(main(sys.argv[1:]))
+  code = main(sys.argv[1:])
+  if code == 130:  # every finished row is written already
+    exit_skipping_teardown(code)
+  sys.exit(code)

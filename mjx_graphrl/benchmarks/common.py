@@ -72,15 +72,15 @@ def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tol
 
 
 def write_jsonl(rows: list[dict], path: str | Path | None) -> None:
-  """Print each row as a JSON line, and append them to `path` when given."""
+  """Append the rows to `path` as JSON lines when given, then print them (flushed, for logs that a
+  time limit may cut). The file comes first so that a row seen on stdout is already in it."""
   lines = [json.dumps(row, sort_keys=True) for row in rows]
-  for line in lines:
-    print(line)
   if path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("a") as f:
       f.write("\n".join(lines) + "\n")
+  print("\n".join(lines), flush=True)
 
 
 def format_table(rows: list[dict], columns: list[tuple[str, str]]) -> str:

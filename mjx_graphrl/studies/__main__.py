@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 
 from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.interrupt import exit_skipping_teardown
 from mjx_graphrl.studies import SCALES, STUDIES
 
 
@@ -57,11 +57,6 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
   code = main()
-  if code == 130:
-    # Ctrl-C can land while XLA still compiles or runs a call; the interpreter's normal teardown then
-    # crashed (SIGSEGV, jax 0.10.2, CPU). Everything is written by now (runs save their own checkpoints),
-    # so leave without it.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+  if code == 130:  # runs save their own checkpoints, so nothing is left to write
+    exit_skipping_teardown(code)
   sys.exit(code)
