@@ -204,3 +204,19 @@ def test_one_brax_ppo_iteration_on_legged6():
   assert obs.shape == (2, env.observation_size)
   action, _ = make_policy(params, deterministic=True)(obs, jax.random.PRNGKey(1))
   assert action.shape == (2, env.action_size) and bool(jnp.all(jnp.abs(action) <= 1.0))
+
+
+def test_sparse_jacobian_is_the_same_physics():
+  """`jacobian=sparse` (a speed option) gives the dense layout's accelerations, contacts included."""
+  from mujoco import mjx
+
+  dense, sparse = make_env("legged6", jacobian="dense"), make_env("legged6", jacobian="sparse")
+  assert sparse.mj_model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
+  state = jax.jit(dense.reset)(jax.random.PRNGKey(3))
+  d = state.pipeline_state.replace(ctrl=jnp.full(dense.action_size, 0.7))
+  d = d.replace(qpos=d.qpos.at[2].add(-0.05))  # pressed into the floor: the feet's contacts are active
+  qacc = {name: jax.jit(mjx.forward)(env.mjx_model, d).qacc for name, env in (("dense", dense), ("sparse", sparse))}
+  assert float(jnp.max(jnp.abs(qacc["dense"]))) > 1.0  # gravity, motors and contacts all push
+  np.testing.assert_allclose(qacc["sparse"], qacc["dense"], rtol=1e-3, atol=1e-2)
+  with pytest.raises(Exception, match="legged: unknown jacobian 'csr'; valid choices: auto, dense, sparse"):
+    make_env("legged6", jacobian="csr")

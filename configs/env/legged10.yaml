@@ -17,6 +17,7 @@ env:
   frame_skip: 5
   solver_iterations: 1
   ls_iterations: 4
+  jacobian: auto
   episode_length: 1000
   forward_reward_weight: 1.0
   ctrl_cost_weight: 4.0

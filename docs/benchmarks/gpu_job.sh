@@ -13,7 +13,8 @@
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
 # (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SARGS (the study part),
-# SCSET (more --set overrides of scale1). One compile cache serves every part.
+# SCSET (more --set overrides of scale1). Part jac: legged18 and legged6 with jacobian=sparse (A/B with
+# envs). One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
@@ -32,6 +33,7 @@ run_part() {
   case $1 in
     probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL' ;;
     envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --steps-per-call ${SPC:-100} $EARGS --out $OUT/envs.jsonl ;;
+    jac) $B envs --envs legged18 legged6 --batch-sizes $BS --steps-per-call ${SPC:-100} $EARGS --set jacobian=sparse --out $OUT/envs.jsonl ;;
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;

@@ -17,17 +17,19 @@ import time
 import jax
 
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.config import parse_assignments
+from mjx_graphrl.errors import ConfigError
 
 DEFAULT_ENVS = ("legged6", "legged10", "legged18", "legged6_multijoint", "ant")
 
 
-def make_bench_env(name: str):
-  """Our registered envs by name; `ant` is Brax's, on the mjx backend."""
+def make_bench_env(name: str, overrides: dict | None = None):
+  """Our registered envs by name, with config `overrides`; `ant` is Brax's, on the mjx backend."""
   if name == "ant":
     from brax import envs as brax_envs
     return brax_envs.get_environment("ant", backend="mjx")
   from mjx_graphrl.envs import make_env
-  return make_env(name)
+  return make_env(name, **(overrides or {}))
 
 
 def make_stepper(env, batch_size: int, steps_per_call: int):
@@ -56,8 +58,8 @@ def make_stepper(env, batch_size: int, steps_per_call: int):
 
 
 def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
-          timed_calls: int, min_warmup_calls: int) -> dict:
-  env = make_bench_env(name)
+          timed_calls: int, min_warmup_calls: int, overrides: dict | None = None) -> dict:
+  env = make_bench_env(name, overrides)
   init, call = make_stepper(env, batch_size, steps_per_call)
   t = time.perf_counter()
   carry = jax.block_until_ready(init(jax.random.PRNGKey(0)))
@@ -66,7 +68,8 @@ def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warm
                        max_warmup_calls=max_warmup_calls, timed_calls=timed_calls)
   steps = batch_size * steps_per_call
   return {
-    "benchmark": "envs", "env": name, "batch_size": batch_size, "steps_per_call": steps_per_call,
+    "benchmark": "envs", "env": name, "env_set": {} if name == "ant" else dict(overrides or {}),
+    "batch_size": batch_size, "steps_per_call": steps_per_call,
     "action_size": int(env.action_size), "init_s": reset_s, **timing,
     "total_compile_s": reset_s + timing["compile_s"],
     "warmup_steps_per_s": steps * timing["warmup_calls"] / timing["warmup_s"],
@@ -90,6 +93,8 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--min-warmup-calls", type=int, default=50, help="warm-up calls before timing, at least")
   parser.add_argument("--max-warmup-calls", type=int, default=400)
   parser.add_argument("--timed-calls", type=int, default=20)
+  parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                      help="config of our creatures (not ant), e.g. jacobian=sparse ls_iterations=2")
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   if not 1 <= args.min_warmup_calls <= args.max_warmup_calls:
@@ -100,12 +105,19 @@ def main(argv: list[str]) -> int:
     sizes = [int(b) for b in split_list(args.batch_sizes)]
   except ValueError:
     parser.error(f"--batch-sizes takes whole numbers of envs, got {' '.join(args.batch_sizes)}")
+  try:
+    overrides = parse_assignments(args.set, "--set")
+    for name in names:  # bad names or values fail here, before anything compiles
+      if name != "ant":
+        make_bench_env(name, overrides)
+  except ConfigError as e:
+    parser.error(str(e))
   info = machine_info()
   rows = []
   for batch_size in sizes:
     for name in names:
       row = {**bench(name, batch_size, args.steps_per_call, args.window, args.max_warmup_calls,
-                     args.timed_calls, args.min_warmup_calls), **info}
+                     args.timed_calls, args.min_warmup_calls, overrides), **info}
       rows.append(row)
       write_jsonl([row], args.out)
   # Each creature's steady rate relative to Brax's ant at the same batch size.

@@ -46,6 +46,8 @@ from mjx_graphrl.envs.creatures import CreatureSpec, creature_xml, leg_joint_nam
 
 NODE_FEATURES = 17
 REWARD_TERMS = ("forward", "ctrl", "contact", "healthy")
+JACOBIANS = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +73,9 @@ class LeggedConfig:
   """Newton solver iterations per physics step."""
   ls_iterations: int = 4
   """Line-search iterations per Newton iteration."""
+  jacobian: str = "auto"
+  """Mass matrix and constraint Jacobian layout: dense, sparse, or auto (MJX: sparse from 60 DoF or on
+  a TPU, else dense). The same physics either way; only the speed differs."""
   episode_length: int = 1000
   """Env steps before `done` (with info["truncation"] = 1)."""
   forward_reward_weight: float = 1.0
@@ -106,6 +111,8 @@ class LeggedConfig:
     check(self.frame_skip >= 1, f"legged: frame_skip must be >= 1, got {self.frame_skip}")
     check(self.solver_iterations >= 1, f"legged: solver_iterations must be >= 1, got {self.solver_iterations}")
     check(self.ls_iterations >= 1, f"legged: ls_iterations must be >= 1, got {self.ls_iterations}")
+    check(self.jacobian in JACOBIANS,
+          f"legged: unknown jacobian '{self.jacobian}'; valid choices: {', '.join(JACOBIANS)}")
     check(self.episode_length >= 1, f"legged: episode_length must be >= 1, got {self.episode_length}")
     for name in ("ctrl_cost_weight", "contact_cost_weight", "contact_force_max", "reset_noise_scale"):
       check(getattr(self, name) >= 0, f"legged: {name} must be >= 0, got {getattr(self, name)}")
@@ -150,6 +157,7 @@ class LeggedEnv(Env):
     self.spec = spec
     self.xml = creature_xml(spec)
     self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
+    self.mj_model.opt.jacobian = JACOBIANS[config.jacobian]
     self.mjx_model = mjx.put_model(self.mj_model)
     m = self.mj_model
     S, L, J = spec.num_segments, spec.num_legs, spec.joints_per_leg
