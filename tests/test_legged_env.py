@@ -212,9 +212,9 @@ def test_sparse_jacobian_is_the_same_physics():
 
   dense, sparse = make_env("legged6", jacobian="dense"), make_env("legged6", jacobian="sparse")
   assert sparse.mj_model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
-  state = jax.jit(dense.reset)(jax.random.PRNGKey(3))
-  d = state.pipeline_state.replace(ctrl=jnp.full(dense.action_size, 0.7))
-  d = d.replace(qpos=d.qpos.at[2].add(-0.05))  # pressed into the floor: the feet's contacts are active
+  d = mjx.put_data(dense.mj_model, mujoco.MjData(dense.mj_model))
+  d = d.replace(ctrl=jnp.full(dense.action_size, 0.7), qpos=d.qpos.at[2].add(-0.05),  # pressed into the floor:
+                qvel=d.qvel.at[6:].set(0.5))  # the feet's contacts are active
   qacc = {name: jax.jit(mjx.forward)(env.mjx_model, d).qacc for name, env in (("dense", dense), ("sparse", sparse))}
   assert float(jnp.max(jnp.abs(qacc["dense"]))) > 1.0  # gravity, motors and contacts all push
   np.testing.assert_allclose(qacc["sparse"], qacc["dense"], rtol=1e-3, atol=1e-2)
