@@ -13,12 +13,13 @@
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
 # (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SARGS (the study part),
-# SCSET (more --set overrides of scale1). Part jac: legged18 and legged6 with jacobian=sparse (A/B with
-# envs). One compile cache serves every part.
+# SCSET (more --set overrides of scale1), JENVS/JBS (the jac part's creatures, default legged18, and
+# batch size, default 4096). One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
 BS=${BS:-"4096 16384"}; POL=${POL:-"mlp recgcn"}; LS=${LS:-3000000}; PR=${PR:-tf32}
+JENVS=${JENVS:-legged18}; JBS=${JBS:-4096}
 # The GPU image has the driver's libEGL_nvidia but none of GLVND's loaders (libEGL.so.1, libOpenGL.so.0):
 # use those carried in .whl/egl (Debian's libegl1, libglvnd0, libopengl0), and name the NVIDIA vendor
 # library if the image has no vendor file for it. Session 10 made .whl/egl here: `apt-get download libegl1
@@ -33,7 +34,9 @@ run_part() {
   case $1 in
     probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL' ;;
     envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --steps-per-call ${SPC:-100} $EARGS --out $OUT/envs.jsonl ;;
-    jac) $B envs --envs legged18 legged6 --batch-sizes $BS --steps-per-call ${SPC:-100} $EARGS --set jacobian=sparse --out $OUT/envs.jsonl ;;
+    jac) # ant and JENVS (default legged18) at JBS envs, then JENVS again with MJX's sparse mass matrix
+        for js in "ant $JENVS" "$JENVS --set jacobian=sparse"; do
+          $B envs --envs $js --batch-sizes $JBS --steps-per-call ${SPC:-100} $EARGS --out $OUT/jac.jsonl; done ;;
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
@@ -55,7 +58,7 @@ run_part() {
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET JENVS JBS  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"

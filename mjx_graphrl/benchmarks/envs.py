@@ -125,8 +125,11 @@ def main(argv: list[str]) -> int:
   for r in rows:
     if r["batch_size"] in ant:
       r["vs_ant"] = r["steady_steps_per_s"] / ant[r["batch_size"]]
+  for r in rows:
+    r["set"] = " ".join(f"{k}={v}" for k, v in r["env_set"].items()) or None
   print(format_table(rows, [
-    ("env", "env"), ("batch_size", "envs"), ("action_size", "actions"), ("total_compile_s", "compile s"),
+    ("env", "env"), ("set", "set"), ("batch_size", "envs"), ("action_size", "actions"),
+    ("total_compile_s", "compile s"),
     ("warmup_calls", "warm-up calls"), ("warmup_steps_per_s", "warm-up steps/s"),
     ("steady_steps_per_s", "steady steps/s"), ("vs_ant", "x ant")]))
   return 0
