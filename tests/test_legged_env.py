@@ -210,13 +210,18 @@ def test_sparse_jacobian_is_the_same_physics():
   """`jacobian=sparse` (a speed option) gives the dense layout's accelerations, contacts included."""
   from mujoco import mjx
 
-  dense, sparse = make_env("legged6", jacobian="dense"), make_env("legged6", jacobian="sparse")
-  assert sparse.mj_model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
-  d = mjx.put_data(dense.mj_model, mujoco.MjData(dense.mj_model))
-  d = d.replace(ctrl=jnp.full(dense.action_size, 0.7), qpos=d.qpos.at[2].add(-0.05),  # pressed into the floor:
-                qvel=d.qvel.at[6:].set(0.5))  # the feet's contacts are active
-  qacc = {name: jax.jit(mjx.forward)(env.mjx_model, d).qacc for name, env in (("dense", dense), ("sparse", sparse))}
-  assert float(jnp.max(jnp.abs(qacc["dense"]))) > 1.0  # gravity, motors and contacts all push
-  np.testing.assert_allclose(qacc["sparse"], qacc["dense"], rtol=1e-3, atol=1e-2)
-  with pytest.raises(Exception, match="legged: unknown jacobian 'csr'; valid choices: auto, dense, sparse"):
+  from mjx_graphrl.errors import ConfigError
+
+  def qacc(jacobian):
+    env = make_env("legged6", jacobian=jacobian)
+    assert env.mj_model.opt.jacobian == getattr(mujoco.mjtJacobian, f"mjJAC_{jacobian.upper()}")
+    d = mjx.put_data(env.mj_model, mujoco.MjData(env.mj_model))  # each layout's own data (its qM differs)
+    d = d.replace(ctrl=jnp.full(env.action_size, 0.7), qpos=d.qpos.at[2].add(-0.05),  # lowered onto the
+                  qvel=d.qvel.at[6:].set(0.5))  # floor: the feet's contacts are active
+    return jax.jit(mjx.forward)(env.mjx_model, d).qacc
+
+  dense = qacc("dense")
+  assert float(jnp.max(jnp.abs(dense))) > 1.0  # gravity, motors and contacts all push
+  np.testing.assert_allclose(qacc("sparse"), dense, rtol=1e-3, atol=1e-2)
+  with pytest.raises(ConfigError, match="legged: unknown jacobian 'csr'; valid choices: auto, dense, sparse"):
     make_env("legged6", jacobian="csr")

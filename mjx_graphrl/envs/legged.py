@@ -75,7 +75,7 @@ class LeggedConfig:
   """Line-search iterations per Newton iteration."""
   jacobian: str = "auto"
   """Mass matrix and constraint Jacobian layout: dense, sparse, or auto (MJX: sparse from 60 DoF or on
-  a TPU, else dense). The same physics either way; only the speed differs."""
+  a TPU, else dense). The same physics either way (up to float rounding); only the speed differs."""
   episode_length: int = 1000
   """Env steps before `done` (with info["truncation"] = 1)."""
   forward_reward_weight: float = 1.0
