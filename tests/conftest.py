@@ -14,3 +14,8 @@ os.environ.setdefault("XLA_FLAGS", FAST_COMPILE)
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", "")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+
+def cpu_subprocess_env() -> dict:
+  """Environment for a CLI run as a subprocess: CPU, fast compilation, the repo importable."""
+  return {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}

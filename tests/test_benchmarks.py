@@ -5,13 +5,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
 
 import pytest
-from conftest import FAST_COMPILE, ROOT
+from conftest import ROOT, cpu_subprocess_env
 
 from mjx_graphrl.benchmarks.ppo import brax_steady_sps
 
@@ -149,7 +148,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):
   """SIGINT after the first row, while the next is timed: that row stays in --out, the exit is 130
   with one line and no traceback (exiting with a jitted call in flight once crashed with SIGSEGV)."""
   out = tmp_path / "rows.jsonl"
-  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  env = cpu_subprocess_env()
   proc = subprocess.Popen(
     [sys.executable, "-m", "mjx_graphrl.benchmarks", "consensus", "--sizes", "6", "--batch-sizes", "4", "4096",
      "--topologies", "complete", "--steps-per-call", "50", "--timed-calls", "20", "--out", str(out)],

@@ -10,13 +10,13 @@ import time
 
 import numpy as np
 import pytest
-from conftest import FAST_COMPILE, ROOT
+from conftest import ROOT, cpu_subprocess_env
 
 
 def study(name, tmp_path, files, timeout=600):
   """Run a study at small scale through its CLI; check it wrote `files` (non-empty) and return its
   output folder and results.json."""
-  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  env = cpu_subprocess_env()
   result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", name, "--scale", "small", "--out",
                            str(tmp_path)], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env,
                           check=False)
@@ -114,7 +114,7 @@ def test_bad_names_exit_2():
 def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):
   """SIGINT while the imitation's jitted calls run: one line and exit 130, no traceback and no crash
   (exiting with a call in flight once ended in SIGSEGV)."""
-  env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
+  env = cpu_subprocess_env()
   proc = subprocess.Popen([sys.executable, "-m", "mjx_graphrl.studies", "consensus", "--out", str(tmp_path)],
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
   deadline = time.monotonic() + 120

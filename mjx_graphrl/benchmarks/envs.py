@@ -57,9 +57,9 @@ def make_stepper(env, batch_size: int, steps_per_call: int):
   return init, call
 
 
-def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
-          timed_calls: int, min_warmup_calls: int, overrides: dict | None = None) -> dict:
-  env = make_bench_env(name, overrides)
+def bench(name: str, env, batch_size: int, steps_per_call: int, window: int, max_warmup_calls: int,
+          timed_calls: int, min_warmup_calls: int, overrides: dict) -> dict:
+  """One row: `env` (made by `make_bench_env(name, overrides)`) stepped at `batch_size` envs."""
   init, call = make_stepper(env, batch_size, steps_per_call)
   t = time.perf_counter()
   carry = jax.block_until_ready(init(jax.random.PRNGKey(0)))
@@ -68,7 +68,7 @@ def bench(name: str, batch_size: int, steps_per_call: int, window: int, max_warm
                        max_warmup_calls=max_warmup_calls, timed_calls=timed_calls)
   steps = batch_size * steps_per_call
   return {
-    "benchmark": "envs", "env": name, "env_set": {} if name == "ant" else dict(overrides or {}),
+    "benchmark": "envs", "env": name, "env_set": {} if name == "ant" else dict(overrides),
     "batch_size": batch_size, "steps_per_call": steps_per_call,
     "action_size": int(env.action_size), "init_s": reset_s, **timing,
     "total_compile_s": reset_s + timing["compile_s"],
@@ -105,18 +105,16 @@ def main(argv: list[str]) -> int:
     sizes = [int(b) for b in split_list(args.batch_sizes)]
   except ValueError:
     parser.error(f"--batch-sizes takes whole numbers of envs, got {' '.join(args.batch_sizes)}")
-  try:
+  try:  # bad names or values fail here, before anything compiles
     overrides = parse_assignments(args.set, "--set")
-    for name in names:  # bad names or values fail here, before anything compiles
-      if name != "ant":
-        make_bench_env(name, overrides)
+    envs = {name: make_bench_env(name, overrides) for name in names}
   except ConfigError as e:
     parser.error(str(e))
   info = machine_info()
   rows = []
   for batch_size in sizes:
     for name in names:
-      row = {**bench(name, batch_size, args.steps_per_call, args.window, args.max_warmup_calls,
+      row = {**bench(name, envs[name], batch_size, args.steps_per_call, args.window, args.max_warmup_calls,
                      args.timed_calls, args.min_warmup_calls, overrides), **info}
       rows.append(row)
       write_jsonl([row], args.out)
@@ -125,7 +123,6 @@ def main(argv: list[str]) -> int:
   for r in rows:
     if r["batch_size"] in ant:
       r["vs_ant"] = r["steady_steps_per_s"] / ant[r["batch_size"]]
-  for r in rows:
     r["set"] = " ".join(f"{k}={v}" for k, v in r["env_set"].items()) or None
   print(format_table(rows, [
     ("env", "env"), ("set", "set"), ("batch_size", "envs"), ("action_size", "actions"),
