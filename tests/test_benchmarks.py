@@ -128,6 +128,25 @@ def test_scaling_runs_train_py_on_1_and_2_forced_devices_with_twice_the_envs(tmp
   assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_scaling_writes_each_run_row_when_it_finishes(tmp_path, monkeypatch):
+  """A 2-device run that dies (or a time limit) must not lose the finished 1-device row."""
+  import json
+
+  from mjx_graphrl.benchmarks import scaling
+
+  def fake_run_one(devices, args, run_dir):
+    if devices == 2:
+      raise SystemExit("error: train.py on 2 device(s) failed")
+    return {"benchmark": "scaling", "devices": 1, "num_envs": 8, "steady_steps_per_s": 100.0, "update_s": 0.5}, []
+
+  monkeypatch.setattr(scaling, "run_one", fake_run_one)
+  out = tmp_path / "scaling.jsonl"
+  with pytest.raises(SystemExit, match="2 device"):
+    scaling.main(["--cpu", "--devices", "1", "2", "--evals", "2", "--run-root", str(tmp_path), "--out", str(out)])
+  (row,) = (json.loads(line) for line in out.read_text().splitlines())
+  assert row["devices"] == 1 and row["speedup"] == 1.0 and row["device"] == "cpu"
+
+
 def test_scaling_rejects_bad_input_before_training(tmp_path):
   import shutil
 

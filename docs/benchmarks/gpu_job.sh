@@ -40,7 +40,7 @@ run_part() {
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
-    scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null $SCSET --out $OUT/scale1.jsonl --plot $OUT/scale1.png; cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; ls /tmp/scale/devices1 ;;
+    scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null $SCSET --out $OUT/scale1.jsonl --plot $OUT/scale1.png; ls /tmp/scale/devices1 ;;
     legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
     brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
     seeds) $B ppo --parts seeds --out $OUT/seeds.jsonl ;;
@@ -64,4 +64,6 @@ for p in $PARTS; do
   echo "=== $n (limit $s s) $(date -u +%T)"
   ( timeout -k 5 $s bash -c "$(declare -f egl_env run_part); B='$B' BS='$BS' ENVS='$ENVS' POL='$POL' LS='$LS' PR='$PR' RUN='$RUN' OUT='$OUT' run_part $n" ) > $OUT/$n.log 2>&1
   echo "=== $n rc $? in $(( $(date +%s) - t0 )) s"; grep '^{' $OUT/$n.log | cut -c1-400; tail -3 $OUT/$n.log | cut -c1-300
+  # scale1's training curve, also when its time slot cut the run short (the part's own shell is gone then)
+  if [ "$n" = scale1 ]; then cp /tmp/scale/devices1/metrics.csv $OUT/scale1_metrics.csv 2>/dev/null; fi
 done

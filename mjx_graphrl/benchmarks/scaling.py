@@ -170,8 +170,8 @@ def main(argv: list[str]) -> int:
     row, chunks = run_one(d, args, root / f"devices{d}")
     rows.append({**row, **info})
     curves[f"{d} device(s), {row['num_envs']} envs"] = chunks
-  compare(rows)
-  write_jsonl(rows, args.out)
+    compare(rows)  # against the 1-device row, which runs first
+    write_jsonl(rows[-1:], args.out)  # each run's row as soon as it is done: a later run may be cut off
   plot = Path(args.plot or root / "scaling.png")
   plot_curves(curves, plot, f"{args.env} {args.policy}, {args.timesteps:,} env steps")
   print(format_table(rows, [
