@@ -2,7 +2,7 @@
 
 The only module that knows Hydra: it composes configs/ (groups env/, policy/, algo/), turns the
 result into plain frozen dataclasses and hands them to the algorithm. With no arguments it trains
-seed 000's consensus network on the swarm by DAgger (a few minutes on a laptop CPU).
+seed 000's consensus network on the swarm by DAgger (about a minute on a laptop CPU).
 """
 
 from __future__ import annotations
@@ -24,6 +24,52 @@ def check_group_choices(argv: list[str]) -> None:
       if value not in choices:
         print(f"error: unknown {key} '{value}'; valid choices: {', '.join(choices)}", file=sys.stderr)
         sys.exit(2)
+
+
+def check_overrides(argv: list[str]) -> None:
+  """Compose the config once before Hydra's own run, so that an override it cannot apply (a misspelt
+  key, a syntax error) stops with one line and exit 2 instead of Hydra's multi-line report. Command
+  lines with Hydra's flags (--multirun, --cfg, ...) are left to Hydra."""
+  if not argv or any(a.startswith("-") for a in argv):
+    return
+  from hydra import compose, initialize_config_dir
+  from hydra.errors import HydraException
+
+  def composed(overrides):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+      return compose("config", overrides=overrides)
+
+  try:
+    composed(argv)
+    return
+  except HydraException as e:
+    message = str(e).splitlines()[0]
+  from hydra.core.override_parser.overrides_parser import OverridesParser
+  from omegaconf import OmegaConf
+
+  for arg in argv:  # a syntax error: name the override that has it
+    try:
+      OverridesParser.create().parse_overrides([arg])
+    except HydraException:
+      print(f"error: cannot parse the override '{arg}': {message}", file=sys.stderr)
+      sys.exit(2)
+
+  base = composed([a for a in argv if a.partition("=")[0] in GROUPS])  # the chosen env/policy/algo files
+  for arg in argv:
+    key = arg.partition("=")[0]
+    if arg.startswith(("+", "~")) or "=" not in arg or key in GROUPS:
+      continue
+    parent, _, leaf = key.rpartition(".")
+    node = OmegaConf.select(base, parent) if parent else base
+    if OmegaConf.is_dict(node) and leaf not in node:
+      import difflib
+      keys = [str(k) for k in node.keys() if k != "name"]
+      close = difflib.get_close_matches(leaf, keys, n=1)
+      hint = f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else ""
+      message = f"unknown config key '{key}'{hint} (keys of {parent or 'the top level'}: {', '.join(keys)})"
+      break
+  print(f"error: {message}", file=sys.stderr)
+  sys.exit(2)
 
 
 def main() -> None:
@@ -69,9 +115,16 @@ def launch(raw: dict, resolved_yaml: str) -> None:
       raise ConfigError("distributed: give run_dir=<path all processes share> (a dated default would differ)")
     from mjx_graphrl import multihost
     multihost.initialize(**dist)  # before any JAX computation, so that jax.devices() spans all hosts
+  seed = raw.get("seed")
+  if isinstance(seed, bool) or not isinstance(seed, int):
+    raise ConfigError(f"seed must be an integer, got {seed!r}")
+  if raw.get("resume"):
+    check_resume(Path(raw["resume"]), raw)
+  import jax
   if raw.get("compile_cache"):
-    import jax
     jax.config.update("jax_compilation_cache_dir", str(Path(raw["compile_cache"]).expanduser()))
+  else:  # off, also where $JAX_COMPILATION_CACHE_DIR already named a cache to jax
+    jax.config.update("jax_enable_compilation_cache", False)
   env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, env, **policy_cfg)
   if algo_name == "imitation":
@@ -93,9 +146,10 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   default_dir = f"runs/{env_name}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
-  import jax
-  if jax.process_index() == 0:
-    (run_dir / "config.yaml").write_text(resolved_yaml)
+  if jax.process_index() == 0:  # atomically: the other processes of a resumed run may be reading it
+    tmp = run_dir / "config.yaml.tmp"
+    tmp.write_text(resolved_yaml)
+    tmp.replace(run_dir / "config.yaml")
   if algo_name == "imitation":
     from mjx_graphrl.algos.imitation_run import run_imitation
     run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)
@@ -104,6 +158,45 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     run_ppo(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
 
 
+# Settings a resumed run may change: where it runs and how far (a longer algo.total_timesteps extends
+# a finished or stopped run), not what it trains.
+RESUME_FREE = ("resume", "run_dir", "compile_cache", "distributed", "algo.total_timesteps", "algo.num_evals")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+  out = {}
+  for k, v in d.items():
+    if isinstance(v, dict):
+      out.update(_flat(v, f"{prefix}{k}."))
+    else:
+      out[f"{prefix}{k}"] = v
+  return out
+
+
+def check_resume(run: Path, raw: dict) -> None:
+  """A resumed run must have the settings it was trained with (else its checkpoint would not fit,
+  or would train something else): compare with the run's config.yaml, before anything is written."""
+  from omegaconf import OmegaConf
+
+  from mjx_graphrl.errors import ConfigError
+
+  saved_path = run / "config.yaml"
+  if not saved_path.is_file():
+    if not (run / "checkpoints").is_dir():
+      raise ConfigError(f"resume: {run} is not a run directory (no config.yaml, no checkpoints/)")
+    return
+  saved = _flat(OmegaConf.to_container(OmegaConf.load(saved_path), resolve=True))
+  now = _flat(raw)
+  diffs = [k for k in sorted(set(saved) | set(now), key=lambda k: (not k.endswith(".name"), k))  # names first
+           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and saved.get(k) != now.get(k)]
+  if diffs:
+    shown = ", ".join(f"{k}: {saved.get(k)!r} there, {now.get(k)!r} here" for k in diffs[:3])
+    more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
+    raise ConfigError(f"resume: {run} was trained with other settings ({shown}{more}); give the overrides "
+                      f"it was started with (its config.yaml has them all)")
+
+
 if __name__ == "__main__":
   check_group_choices(sys.argv[1:])
+  check_overrides(sys.argv[1:])
   main()

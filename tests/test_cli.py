@@ -34,6 +34,18 @@ def test_default_run_writes_the_run_directory(tmp_path):
   assert "| complete | 20 |" in result.stdout and "done: 4 iterations" in result.stdout
 
 
+def test_compile_cache_null_is_off_also_under_the_environment_variable(tmp_path):
+  """jax reads $JAX_COMPILATION_CACHE_DIR at import: compile_cache=null must still turn the cache off."""
+  import os
+
+  cache = tmp_path / "env-cache"
+  result = subprocess.run([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / 'run'}",
+                           "compile_cache=null"], capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          check=False, env={**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache)})
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert not cache.exists() or not any(cache.iterdir())
+
+
 @pytest.mark.parametrize("arg,expected", [
   ("env=swarm", "error: unknown env 'swarm'; valid choices: ant, consensus, legged10, legged18, legged6"),
   ("policy=transformer", "error: unknown policy 'transformer'; valid choices: "),
@@ -51,6 +63,13 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),
   ("algo=ppo run_dir=x distributed.enabled=true distributed.num_processes=2",
    "error: distributed: give coordinator_address, num_processes and process_id together"),
+  # Hydra's own report of a key it cannot override is seven lines and exit 1; train.py checks first.
+  ("algo.num_iteration=300", "error: unknown config key 'algo.num_iteration'; did you mean algo.num_iterations? "
+   "(keys of algo: mode, num_envs,"),
+  ("env=legged6 env.num_leg=8", "error: unknown config key 'env.num_leg'; did you mean env.num_legs?"),
+  ("seeed=3", "error: unknown config key 'seeed'; did you mean seed?"),
+  ("algo.num_iterations=[1", "error: cannot parse the override 'algo.num_iterations=[1': "),
+  ("seed=abc", "error: seed must be an integer, got 'abc'"),
 ])
 def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   result = train(*arg.split(), timeout=120)
@@ -58,3 +77,21 @@ def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
   assert result.stderr.startswith(expected), result.stderr
   assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_path):
+  """Resuming a run with settings it was not trained with would fail deep inside orbax (or train
+  something else); it is refused before anything is written, naming what differs."""
+  run = tmp_path / "run"
+  run.mkdir()
+  job = train("env=legged6", "policy=mlp", "--cfg", "job", timeout=60)  # the config such a run saved
+  assert job.returncode == 0, job.stderr
+  (run / "config.yaml").write_text(job.stdout)
+  result = train("env=legged6", "policy=recgcn", f"resume={run}", timeout=120)
+  assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+  assert result.stderr.startswith(f"error: resume: {run} was trained with other settings (policy.name: 'mlp' "
+                                  "there, 'recgcn' here,"), result.stderr
+  assert (run / "config.yaml").read_text() == job.stdout
+  # The same settings pass this check (algo.total_timesteps may grow); the missing checkpoint is next.
+  result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", f"resume={run}", timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
