@@ -246,6 +246,13 @@ def _renderer_class(mujoco):
   raise ImportError("this mujoco has no Renderer")
 
 
+def _frame_bar(n: int):
+  """range(n) with a progress bar on a terminal (drawing hundreds of frames takes a while on a CPU)."""
+  from tqdm.auto import tqdm
+
+  return tqdm(range(n), desc="drawing frames", unit="frame", leave=False, disable=None)
+
+
 def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height: int) -> np.ndarray:
   """MuJoCo renders of a creature: qpos [T, nq], qvel [T, nv] -> frames [T, height, width, 3] uint8,
   from a camera tracking the middle torso segment from the side."""
@@ -273,7 +280,7 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
   data = mujoco.MjData(model)
   frames = np.empty((len(qpos), height, width, 3), np.uint8)
   try:
-    for t in range(len(qpos)):
+    for t in _frame_bar(len(qpos)):
       data.qpos[:], data.qvel[:] = qpos[t], qvel[t]
       mujoco.mj_forward(model, data)
       renderer.update_scene(data, camera)
@@ -343,7 +350,7 @@ def swarm_frames(positions: np.ndarray, adjacency: np.ndarray, times: np.ndarray
   fig, draw = swarm_figure(positions, adjacency, times, disagreement, title, size)
   canvas = FigureCanvasAgg(fig)  # offscreen whatever the notebook's backend
   frames = []
-  for t in range(len(positions)):
+  for t in _frame_bar(len(positions)):
     draw(t)
     canvas.draw()
     frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
@@ -361,6 +368,24 @@ def video_suffix(path: str | Path) -> str:
   return suffix.lower()
 
 
+def _mp4_writer():
+  """imageio (with its ffmpeg plugin), or a ConfigError that says what to install."""
+  try:
+    importlib.import_module("imageio_ffmpeg")
+    return importlib.import_module("imageio.v2")
+  except ImportError as e:
+    raise ConfigError('render: .mp4 needs imageio and imageio-ffmpeg (pip install -e ".[render]"); '
+                      "or write a .gif") from e
+
+
+def check_writable(path: str | Path) -> str:
+  """video_suffix(path), and for .mp4 that its writer is installed: checked before the rollout compiles."""
+  suffix = video_suffix(path)
+  if suffix == ".mp4":
+    _mp4_writer()
+  return suffix
+
+
 def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
   """Write frames [T, H, W, 3] uint8 as .gif (Pillow) or .mp4 (H.264 through imageio-ffmpeg)."""
   path = Path(path)
@@ -373,11 +398,7 @@ def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)), loop=0)
     return path
-  try:
-    import imageio.v2 as imageio
-  except ImportError as e:
-    raise ConfigError('render: .mp4 needs imageio and imageio-ffmpeg (pip install -e ".[render]"); '
-                      "or write a .gif") from e
+  imageio = _mp4_writer()
   h, w = frames.shape[1] // 2 * 2, frames.shape[2] // 2 * 2  # yuv420p needs even sizes
   with warnings.catch_warnings():  # JAX warns about any fork; ffmpeg is exec'd at once
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -392,7 +413,7 @@ def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
 def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderConfig()) -> dict:
   """Roll out `loaded` and write the video `out`. Returns {"path", "frames", "return", "every"}."""
   out = Path(out)
-  video_suffix(out)  # before the rollout compiles
+  check_writable(out)  # before the rollout compiles
   env = loaded.env
   every = config.every or max(1, round(1.0 / (config.fps * env.dt)))
   traj = rollout(loaded, config.steps, jax.random.PRNGKey(config.seed))
@@ -438,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
   try:
     config = build_config(RenderConfig, {k: getattr(args, k) for k in
                                          ("steps", "fps", "every", "width", "height", "seed")}, "render")
-    video_suffix(args.out)
+    check_writable(args.out)
     env_set = parse_assignments(args.env_set, "render: --env-set")
     if args.untrained:
       if not args.env:
@@ -449,6 +470,8 @@ def main(argv: list[str] | None = None) -> int:
       if not args.run_dir:
         raise ConfigError("render: give a run directory, or --untrained --env NAME")
       loaded = load_run(args.run_dir, env_set)
+    print(f"rendering {config.steps} steps of {loaded.env_name} {loaded.policy.name} to {args.out} (the rollout "
+          "compiles first)", file=sys.stderr, flush=True)
     result = render(loaded, args.out, config)
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)

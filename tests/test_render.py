@@ -112,3 +112,23 @@ def test_a_missing_gl_library_is_named_in_the_error(monkeypatch):
   qpos, qvel = np.zeros((1, env.mj_model.nq)), np.zeros((1, env.mj_model.nv))
   with pytest.raises(RuntimeError, match=r"libEGL.so.1: cannot open shared object file.*apt-get install -y libegl1"):
     render_module.creature_frames(env, qpos, qvel, 32, 24)
+
+
+def test_mp4_without_its_writer_fails_before_the_rollout(tmp_path, monkeypatch):
+  """A missing imageio-ffmpeg is reported at once, not after a rollout that compiled for minutes."""
+  from mjx_graphrl import render as render_module
+
+  real_import = render_module.importlib.import_module
+
+  def no_ffmpeg(name, *args):
+    if name.startswith("imageio"):
+      raise ImportError(f"No module named '{name}'")
+    return real_import(name, *args)
+
+  def no_rollout(*args, **kwargs):
+    raise AssertionError("the rollout ran before the writer was checked")
+
+  monkeypatch.setattr(render_module.importlib, "import_module", no_ffmpeg)
+  monkeypatch.setattr(render_module, "rollout", no_rollout)
+  with pytest.raises(ConfigError, match=r"\.mp4 needs imageio and imageio-ffmpeg"):
+    render(untrained("consensus", "consensus", {"num_robots": 4}), tmp_path / "x.mp4")
