@@ -25,8 +25,13 @@ def main(argv: list[str]) -> int:
   if name not in BENCHMARKS:
     print(f"error: unknown benchmark '{name}'; valid choices: {', '.join(BENCHMARKS)}", file=sys.stderr)
     return 2
+  from mjx_graphrl.errors import ConfigError
+
   try:
     return importlib.import_module(BENCHMARKS[name]).main(argv[1:]) or 0
+  except ConfigError as e:  # bad settings, found before anything compiles: one line
+    print(f"error: {e}", file=sys.stderr)
+    return 2
   except KeyboardInterrupt:  # Ctrl-C (or SIGINT from a time limit): a line, not a traceback
     print("interrupted: the JSON rows printed above are kept (and appended to --out, when given)",
           file=sys.stderr)
