@@ -338,15 +338,23 @@ def test_gconv_gru_apply_stays_float32_under_a_lower_global_precision():
   assert precisions and set(precisions) == {"(Precision.HIGHEST, Precision.HIGHEST)"}
 
 
-def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_cpu():
+def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_cpu(monkeypatch):
+  import warnings
+
+  from mjx_graphrl.policies import base
+
   with pytest.raises(ConfigError, match="unknown policy precision 'fp8'; valid choices: float32"):
     make_policy("gcn", centipede(2), precision="fp8")
   if jax.default_backend() != "cpu":
     pytest.skip("the float32 fallback is for CPUs")
+  monkeypatch.setattr(base, "_WARNED", set())  # whatever other tests of this process warned about
   env = centipede(2)
   with pytest.warns(UserWarning, match="applies on GPUs only"):
     policy = make_policy("gcn", env, precision="bf16_3x")
   assert policy.precision == "float32"
+  with warnings.catch_warnings():  # train.py builds its policy twice: one warning is enough
+    warnings.simplefilter("error")
+    assert make_policy("gcn", env, precision="bf16_3x").precision == "float32"
   obs = {"nodes": jnp.ones((env.num_nodes, 3))}
   params = policy.init(jax.random.PRNGKey(0), obs)
   assert set(_dot_precisions(lambda p: policy.apply(p, obs)[1].value, params)) == {

@@ -111,7 +111,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         if multihost.any_process(stop.requested):
           stop.requested = True
           if main:
-            print(f"interrupted: saved a checkpoint at update {done_updates}", flush=True)
+            tqdm.write(f"interrupted: saved a checkpoint at update {done_updates}")  # above the bar, not on it
           break
     finally:
       bar.close()

@@ -49,6 +49,9 @@ PRECISIONS = {"float32": "float32", "bf16_6x": "BF16_BF16_F32_X6", "bf16_3x": "B
               "bf16": "BF16_BF16_F32", "tf32": "TF32_TF32_F32"}
 
 
+_WARNED: set[str] = set()
+
+
 def check_precision(precision: str) -> str:
   """A `policy.precision` name -> the one this backend runs: ConfigError (one line) for an unknown name,
   before anything compiles; on a CPU every choice runs in float32 (with a warning), so one config
@@ -56,8 +59,10 @@ def check_precision(precision: str) -> str:
   if precision not in PRECISIONS:
     raise ConfigError(f"unknown policy precision '{precision}'; valid choices: {', '.join(PRECISIONS)}")
   if precision != "float32" and jax.default_backend() == "cpu":
-    warnings.warn(f"policy precision '{precision}' applies on GPUs only; on this CPU the policy runs in float32",
-                  stacklevel=3)
+    if precision not in _WARNED:  # once per process: a run builds its policy more than once
+      _WARNED.add(precision)
+      warnings.warn(f"policy precision '{precision}' applies on GPUs only; on this CPU the policy runs in "
+                    "float32", stacklevel=3)
     return "float32"
   return precision
 
