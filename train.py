@@ -121,10 +121,9 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   if raw.get("resume"):
     check_resume(Path(raw["resume"]), raw)
   import jax
-  if raw.get("compile_cache"):
-    jax.config.update("jax_compilation_cache_dir", str(Path(raw["compile_cache"]).expanduser()))
-  else:  # off, also where $JAX_COMPILATION_CACHE_DIR already named a cache to jax
-    jax.config.update("jax_enable_compilation_cache", False)
+  # null is off, also where $JAX_COMPILATION_CACHE_DIR named a cache to jax at import
+  cache = raw.get("compile_cache")
+  jax.config.update("jax_compilation_cache_dir", str(Path(cache).expanduser()) if cache else None)
   env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, env, **policy_cfg)
   if algo_name == "imitation":
