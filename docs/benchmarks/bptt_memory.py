@@ -1,13 +1,20 @@
 """What algo.remat and algo.unroll_bptt do to recgcn's legged18 update, on whatever device runs this.
 
-  python docs/benchmarks/bptt_memory.py [NUM_ENVS]   (default 256: a CPU-sized batch)
+  python docs/benchmarks/bptt_memory.py [NUM_ENVS] [--precision tf32] [--warmup 2] [--rounds 3] [--out FILE.jsonl]
 
-For each setting: compile seconds, XLA's temporary memory of the compiled update (memory_analysis)
-and the seconds of one update after a first one. Prints one JSON line per setting.
+NUM_ENVS defaults to 256 (a CPU-sized batch; the GPU's is 4096). The four settings' updates are
+compiled at once on worker threads (XLA compiles outside the GIL: on a 16-core GPU host this costs
+about one compile, not four), each is warmed up (--warmup updates), and then they are timed interleaved,
+one update of each per round, so that a drift of the card's clock or temperature hits all of them
+alike. One JSON line per setting: compile seconds, XLA's temporary memory of the compiled update
+(memory_analysis), the median and the minimum seconds per update over the rounds.
 """
+import argparse
 import json
-import sys
+import statistics
 import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import jax
 
@@ -16,20 +23,52 @@ from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
 
-num_envs = int(sys.argv[1]) if len(sys.argv) > 1 else 256
+SETTINGS = ({}, {"remat": True}, {"unroll_bptt": True}, {"remat": True, "unroll_bptt": True})
+
+parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+parser.add_argument("num_envs", type=int, nargs="?", default=256)
+parser.add_argument("--precision", default="float32", help="policy.precision (tf32 is what the GPU runs timed)")
+parser.add_argument("--warmup", type=int, default=2, help="untimed updates of each setting first")
+parser.add_argument("--rounds", type=int, default=3, help="timed updates of each setting, interleaved")
+parser.add_argument("--out", default=None, help="append the JSON lines here too")
+args = parser.parse_args()
+
 env = make_env("legged18")
-policy = make_policy("recgcn", env)
-for over in ({}, {"remat": True}, {"unroll_bptt": True}, {"remat": True, "unroll_bptt": True}):
-  fns = make_train(legged_config(num_envs, 10**9, **over), env, policy)
-  state = jax.jit(fns.init)(jax.random.PRNGKey(0))
+policy = make_policy("recgcn", env, precision=args.precision)
+runs = []
+for over in SETTINGS:
+  fns = make_train(legged_config(args.num_envs, 10**9, **over), env, policy)
+  runs.append({"over": over, "update": jax.jit(lambda s, fns=fns: fns.update(s)[0]),
+               "state": jax.jit(fns.init)(jax.random.PRNGKey(0))})
+
+
+def compile_one(run):
   t = time.perf_counter()
-  update = jax.jit(lambda s, fns=fns: fns.update(s)[0]).lower(state).compile()
-  compile_s = time.perf_counter() - t
-  state = jax.block_until_ready(update(state))
-  t = time.perf_counter()
-  state = jax.block_until_ready(update(state))
-  update_s = time.perf_counter() - t
-  temp_mb = update.memory_analysis().temp_size_in_bytes / 1e6
-  print(json.dumps({**over, "num_envs": num_envs, "device": jax.devices()[0].device_kind, "jax": jax.__version__,
-                    "compile_s": round(compile_s, 1), "temp_MB": round(temp_mb), "update_s": round(update_s, 3)}),
-        flush=True)
+  exe = run["update"].lower(run["state"]).compile()
+  return exe, time.perf_counter() - t
+
+
+t0 = time.perf_counter()
+with ThreadPoolExecutor(len(runs)) as pool:
+  for run, (exe, seconds) in zip(runs, pool.map(compile_one, runs)):
+    run.update(exe=exe, compile_s=seconds, times=[])
+print(f"compiled {len(runs)} updates in {time.perf_counter() - t0:.1f} s", flush=True)
+for run in runs:  # warm-up: the GPUs here run their first calls slowly
+  for _ in range(args.warmup):
+    run["state"] = jax.block_until_ready(run["exe"](run["state"]))
+for _ in range(args.rounds):
+  for run in runs:
+    t = time.perf_counter()
+    run["state"] = jax.block_until_ready(run["exe"](run["state"]))
+    run["times"].append(time.perf_counter() - t)
+lines = [json.dumps({"remat": False, "unroll_bptt": False, **run["over"], "num_envs": args.num_envs,
+                     "precision": args.precision, "device": jax.devices()[0].device_kind, "jax": jax.__version__,
+                     "compile_s": round(run["compile_s"], 1),
+                     "temp_MB": round(run["exe"].memory_analysis().temp_size_in_bytes / 1e6),
+                     "update_s_median": round(statistics.median(run["times"]), 4),
+                     "update_s_min": round(min(run["times"]), 4), "rounds": args.rounds}) for run in runs]
+if args.out:
+  Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+  with open(args.out, "a") as f:
+    f.write("\n".join(lines) + "\n")
+print("\n".join(lines), flush=True)

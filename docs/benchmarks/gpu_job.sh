@@ -7,7 +7,9 @@
 # Session 10 (H200): PROF="recgcn:tf32 mlp:float32" PARTS="probe:20 egl:60 prof:330 lvm:140" bash ... (prof
 # then took POLICY:PRECISION pairs). Parts added then: egl (rendering with GLVND's loaders carried in
 # .whl/egl, see egl_env), prof (docs/benchmarks/profile_update.py once per line "POLICY PRECISION [JSON]"
-# of PROF) and lvm (docs/benchmarks/learner_vs_micro.py at 4096 envs).
+# of PROF) and lvm (docs/benchmarks/learner_vs_micro.py at 4096 envs). Session 13 added bptt
+# (docs/benchmarks/bptt_memory.py: recgcn's update with and without remat / unroll_bptt, 4096 envs,
+# TF32, compiled at once and timed interleaved).
 # Each part NAME:SECONDS runs under `timeout SECONDS` (a part that outruns its slot is killed; the rows
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
@@ -50,6 +52,7 @@ run_part() {
         python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 100 && ls -la $OUT/random.gif ;;
     prof) while read -r pol prec js; do [ -z "$js" ] && js="{}"; [ -n "$pol" ] && python3 docs/benchmarks/profile_update.py $OUT/profiles.jsonl $pol $prec "$js"; done <<< "${PROF:-recgcn tf32}" ;;
     lvm) python3 docs/benchmarks/learner_vs_micro.py 4096 ;;
+    bptt) python3 docs/benchmarks/bptt_memory.py 4096 --precision tf32 --rounds 3 --out $OUT/bptt.jsonl ;;
     render) egl_env; python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
     study) # STUDY at full scale (SARGS: more flags), stopped by SIGINT after SS s (what was finished is
         # kept), its results folder packed into one file (only a few files come back from $OUT).
