@@ -186,10 +186,11 @@ def check_resume(run: Path, raw: dict) -> None:
     return
   saved = _flat(OmegaConf.to_container(OmegaConf.load(saved_path), resolve=True))
   now = _flat(raw)
-  diffs = [k for k in sorted(set(saved) | set(now), key=lambda k: (not k.endswith(".name"), k))  # names first
-           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and saved.get(k) != now.get(k)]
+  # Keys in both only: a run saved before an option existed (or after one was dropped) still resumes.
+  diffs = [k for k in sorted(set(saved) & set(now), key=lambda k: (not k.endswith(".name"), k))  # names first
+           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and saved[k] != now[k]]
   if diffs:
-    shown = ", ".join(f"{k}: {saved.get(k)!r} there, {now.get(k)!r} here" for k in diffs[:3])
+    shown = ", ".join(f"{k}: {saved[k]!r} there, {now[k]!r} here" for k in diffs[:3])
     more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
     raise ConfigError(f"resume: {run} was trained with other settings ({shown}{more}); give the overrides "
                       f"it was started with (its config.yaml has them all)")

@@ -90,8 +90,11 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   result = train("env=legged6", "policy=recgcn", f"resume={run}", timeout=120)
   assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
   assert result.stderr.startswith(f"error: resume: {run} was trained with other settings (policy.name: 'mlp' "
-                                  "there, 'recgcn' here,"), result.stderr
+                                  "there, 'recgcn' here)"), result.stderr
   assert (run / "config.yaml").read_text() == job.stdout
-  # The same settings pass this check (algo.total_timesteps may grow); the missing checkpoint is next.
+  # The same settings pass this check (algo.total_timesteps may grow, and a run saved before an option
+  # existed lacks its key); the missing checkpoint is next.
+  assert "  jacobian: auto\n" in job.stdout
+  (run / "config.yaml").write_text(job.stdout.replace("  jacobian: auto\n", ""))
   result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", f"resume={run}", timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
