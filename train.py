@@ -29,8 +29,8 @@ def check_group_choices(argv: list[str]) -> None:
 def check_overrides(argv: list[str]) -> None:
   """Compose the config once before Hydra's own run, so that an override it cannot apply (a misspelt
   key, a syntax error) stops with one line and exit 2 instead of Hydra's multi-line report. Command
-  lines with Hydra's flags (--multirun, --cfg, ...) are left to Hydra."""
-  if not argv or any(a.startswith("-") for a in argv):
+  lines of Hydra's flags (--multirun, --cfg, ...) or sweeps (hydra.mode=MULTIRUN) are left to Hydra."""
+  if not argv or any(a.startswith(("-", "hydra.mode=")) for a in argv):
     return
   from hydra import compose, initialize_config_dir
   from hydra.errors import HydraException
@@ -43,9 +43,8 @@ def check_overrides(argv: list[str]) -> None:
     composed(argv)
     return
   except HydraException as e:
-    message = str(e).splitlines()[0]
+    message = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
   from hydra.core.override_parser.overrides_parser import OverridesParser
-  from omegaconf import OmegaConf
 
   for arg in argv:  # a syntax error: name the override that has it
     try:
@@ -53,23 +52,38 @@ def check_overrides(argv: list[str]) -> None:
     except HydraException:
       print(f"error: cannot parse the override '{arg}': {message}", file=sys.stderr)
       sys.exit(2)
-
   base = composed([a for a in argv if a.partition("=")[0] in GROUPS])  # the chosen env/policy/algo files
   for arg in argv:
     key = arg.partition("=")[0]
-    if arg.startswith(("+", "~")) or "=" not in arg or key in GROUPS:
-      continue
-    parent, _, leaf = key.rpartition(".")
-    node = OmegaConf.select(base, parent) if parent else base
-    if OmegaConf.is_dict(node) and leaf not in node:
-      import difflib
-      keys = [str(k) for k in node.keys() if k != "name"]
-      close = difflib.get_close_matches(leaf, keys, n=1)
-      hint = f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else ""
-      message = f"unknown config key '{key}'{hint} (keys of {parent or 'the top level'}: {', '.join(keys)})"
+    if arg.startswith(("+", "~")) or "=" not in arg or key in GROUPS or any(c in key for c in "/@"):
+      continue  # additions, deletions, group choices and packages: Hydra's report stands for those
+    unknown = _unknown_key(base, key)
+    if unknown:
+      message = unknown
       break
   print(f"error: {message}", file=sys.stderr)
   sys.exit(2)
+
+
+def _unknown_key(config, key: str) -> str | None:
+  """Why `key` (a.b.c) is not in the composed config, naming its first missing part and the closest
+  existing key; None where every part exists (or a part is not a mapping, which Hydra judges)."""
+  import difflib
+
+  from omegaconf import OmegaConf
+
+  node, parts = config, key.split(".")
+  for i, part in enumerate(parts):
+    if not OmegaConf.is_dict(node):
+      return None
+    if part not in node:
+      prefix = ".".join(parts[:i])
+      keys = [str(k) for k in node.keys() if k != "name"]
+      close = difflib.get_close_matches(part, keys, n=1)
+      hint = f"; did you mean {prefix + '.' if prefix else ''}{close[0]}?" if close else ""
+      return f"unknown config key '{key}'{hint} (keys of {prefix or 'the top level'}: {', '.join(keys)})"
+    node = node[part]
+  return None
 
 
 def main() -> None:
@@ -82,7 +96,7 @@ def main() -> None:
 
     raw = OmegaConf.to_container(cfg, resolve=True)
     try:
-      launch(raw, OmegaConf.to_yaml(cfg))
+      launch(raw, OmegaConf.to_yaml(cfg, resolve=True))  # as run: interpolations resolved
     except ConfigError as e:
       print(f"error: {e}", file=sys.stderr)
       sys.exit(2)
@@ -115,7 +129,9 @@ def launch(raw: dict, resolved_yaml: str) -> None:
       raise ConfigError("distributed: give run_dir=<path all processes share> (a dated default would differ)")
     from mjx_graphrl import multihost
     multihost.initialize(**dist)  # before any JAX computation, so that jax.devices() spans all hosts
-  seed = raw.get("seed")
+  seed = raw.get("seed")  # an int, or a string of one (${oc.env:SLURM_ARRAY_TASK_ID} resolves to a string)
+  if isinstance(seed, str) and seed.strip().lstrip("-").isdigit():
+    raw["seed"] = seed = int(seed)
   if isinstance(seed, bool) or not isinstance(seed, int):
     raise ConfigError(f"seed must be an integer, got {seed!r}")
   if raw.get("resume"):
@@ -184,7 +200,10 @@ def check_resume(run: Path, raw: dict) -> None:
     if not (run / "checkpoints").is_dir():
       raise ConfigError(f"resume: {run} is not a run directory (no config.yaml, no checkpoints/)")
     return
-  saved = _flat(OmegaConf.to_container(OmegaConf.load(saved_path), resolve=True))
+  try:
+    saved = _flat(OmegaConf.to_container(OmegaConf.load(saved_path), resolve=True))
+  except Exception as e:  # unreadable YAML, or an interpolation this environment cannot resolve
+    raise ConfigError(f"resume: cannot read {saved_path}: {str(e).splitlines()[0]}") from e
   now = _flat(raw)
   # Keys in both only: a run saved before an option existed (or after one was dropped) still resumes.
   diffs = [k for k in sorted(set(saved) & set(now), key=lambda k: (not k.endswith(".name"), k))  # names first

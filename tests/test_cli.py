@@ -68,6 +68,7 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
    "(keys of algo: mode, num_envs,"),
   ("env=legged6 env.num_leg=8", "error: unknown config key 'env.num_leg'; did you mean env.num_legs?"),
   ("seeed=3", "error: unknown config key 'seeed'; did you mean seed?"),
+  ("algoo.lr=1", "error: unknown config key 'algoo.lr'; did you mean algo? (keys of the top level: "),
   ("algo.num_iterations=[1", "error: cannot parse the override 'algo.num_iterations=[1': "),
   ("seed=abc", "error: seed must be an integer, got 'abc'"),
 ])
@@ -98,3 +99,33 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   (run / "config.yaml").write_text(job.stdout.replace("  jacobian: auto\n", ""))
   result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", f"resume={run}", timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
+
+
+def test_seed_from_an_environment_variable_is_an_integer(tmp_path):
+  """${oc.env:...} always resolves to a string: a string of digits is a seed (job arrays set seeds so)."""
+  import os
+
+  def run(value):
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), "algo=ppo", "seed=${oc.env:TASK_ID}",
+                           f"resume={tmp_path / 'none'}"], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                          check=False, env={**os.environ, "TASK_ID": value})
+
+  bad, good = run("abc"), run("3")
+  assert bad.returncode == 2 and bad.stderr.strip() == "error: seed must be an integer, got 'abc'"
+  # 3 is a seed: the check after it (the run dir to resume) is the one that stops this command.
+  assert good.returncode == 2 and "is not a run directory" in good.stderr, good.stderr
+
+
+def test_the_override_check_leaves_sweeps_and_hydra_flags_to_hydra():
+  """check_overrides composes in Hydra's RUN mode; a sweep (hydra.mode=MULTIRUN or --multirun) would
+  fail there, so it must not be judged."""
+  import importlib.util
+
+  spec = importlib.util.spec_from_file_location("train_cli", ROOT / "train.py")
+  train_py = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(train_py)
+  for argv in (["hydra.mode=MULTIRUN", "seed=1,2"], ["--multirun", "seed=1,2"], ["seed=3", "algo.num_iterations=5"]):
+    assert train_py.check_overrides(argv) is None
+  with pytest.raises(SystemExit) as e:
+    train_py.check_overrides(["seed=1,2"])  # without a sweep mode this is Hydra's error, as one line
+  assert e.value.code == 2
