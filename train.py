@@ -206,8 +206,9 @@ def check_resume(run: Path, raw: dict) -> None:
     raise ConfigError(f"resume: cannot read {saved_path}: {str(e).splitlines()[0]}") from e
   now = _flat(raw)
   # Keys in both only: a run saved before an option existed (or after one was dropped) still resumes.
+  # Equal as text is equal too: a seed from ${oc.env:...} is saved as '3' and checked here as 3.
   diffs = [k for k in sorted(set(saved) & set(now), key=lambda k: (not k.endswith(".name"), k))  # names first
-           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and saved[k] != now[k]]
+           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and str(saved[k]) != str(now[k])]
   if diffs:
     shown = ", ".join(f"{k}: {saved[k]!r} there, {now[k]!r} here" for k in diffs[:3])
     more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""

@@ -105,15 +105,23 @@ def test_seed_from_an_environment_variable_is_an_integer(tmp_path):
   """${oc.env:...} always resolves to a string: a string of digits is a seed (job arrays set seeds so)."""
   import os
 
-  def run(value):
+  def run(value, run_dir):
     return subprocess.run([sys.executable, str(ROOT / "train.py"), "algo=ppo", "seed=${oc.env:TASK_ID}",
-                           f"resume={tmp_path / 'none'}"], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                           f"resume={run_dir}"], capture_output=True, text=True, timeout=60, cwd=ROOT,
                           check=False, env={**os.environ, "TASK_ID": value})
 
-  bad, good = run("abc"), run("3")
+  bad, good = run("abc", tmp_path / "none"), run("3", tmp_path / "none")
   assert bad.returncode == 2 and bad.stderr.strip() == "error: seed must be an integer, got 'abc'"
   # 3 is a seed: the check after it (the run dir to resume) is the one that stops this command.
   assert good.returncode == 2 and "is not a run directory" in good.stderr, good.stderr
+  # Resuming such a run: its config.yaml holds the resolved seed as text, '3', which is the seed 3.
+  run_dir = tmp_path / "run"
+  (run_dir / "checkpoints").mkdir(parents=True)
+  job = train("algo=ppo", "--cfg", "job", timeout=60)
+  assert job.returncode == 0 and "\nseed: 0\n" in job.stdout, job.stderr
+  (run_dir / "config.yaml").write_text(job.stdout.replace("\nseed: 0\n", "\nseed: '3'\n"))
+  resumed = run("3", run_dir)
+  assert resumed.returncode == 2 and resumed.stderr.startswith("error: resume: no checkpoint under"), resumed.stderr
 
 
 def test_the_override_check_leaves_sweeps_and_hydra_flags_to_hydra():
