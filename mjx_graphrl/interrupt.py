@@ -3,9 +3,11 @@ flight (so a checkpoint is written whole), a second press aborts at once."""
 
 from __future__ import annotations
 
+import _thread
 import os
 import signal
 import sys
+import threading
 
 
 class StopRequest:
@@ -42,3 +44,20 @@ def exit_skipping_teardown(code: int) -> None:
   sys.stdout.flush()
   sys.stderr.flush()
   os._exit(code)
+
+
+def redeliver_swallowed_ctrl_c() -> None:
+  """A KeyboardInterrupt raised while Python runs a garbage-collector callback (jax registers one) is
+  reported as "Exception ignored" and lost, so that Ctrl-C did not stop a study (seen once in CI): this
+  delivers such a Ctrl-C to the main thread again, outside the callback. For the command-line tools."""
+  previous = sys.unraisablehook
+
+  def hook(unraisable):
+    if unraisable.exc_type is KeyboardInterrupt:
+      # As if SIGINT came again, from another thread a moment later: done here, its handler would run
+      # at once, still inside the callback, and be lost the same way.
+      threading.Timer(0.1, _thread.interrupt_main).start()
+      return
+    previous(unraisable)
+
+  sys.unraisablehook = hook

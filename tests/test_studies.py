@@ -129,6 +129,36 @@ def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):
     f"interrupted: the PPO runs that finished are kept under {tmp_path}/consensus/runs/"), err[-2000:]
 
 
+GC_CTRL_C = """
+import gc, sys, time
+if sys.argv[1] == "redeliver":
+  from mjx_graphrl.interrupt import redeliver_swallowed_ctrl_c
+  redeliver_swallowed_ctrl_c()
+fired = []
+def callback(phase, info):  # Ctrl-C landing in a garbage-collector callback, as jax's _xla_gc_callback
+  if not fired:
+    fired.append(1)
+    raise KeyboardInterrupt
+gc.callbacks.append(callback)
+try:
+  gc.collect()
+  for _ in range(200):
+    time.sleep(0.01)
+  print("lost")
+except KeyboardInterrupt:
+  print("stopped")
+"""
+
+
+@pytest.mark.parametrize("mode,expected", [("redeliver", "stopped"), ("plain", "lost")])
+def test_a_ctrl_c_swallowed_by_a_gc_callback_is_delivered_again(mode, expected):
+  """CI once saw the study's Ctrl-C land in jax's gc callback, where Python drops exceptions: the
+  study ran on. The CLIs install redeliver_swallowed_ctrl_c; without it the Ctrl-C is lost."""
+  result = subprocess.run([sys.executable, "-c", GC_CTRL_C, mode], capture_output=True, text=True, timeout=60,
+                          cwd=ROOT, env=cpu_subprocess_env(), check=False)
+  assert result.stdout.strip() == expected, result.stderr[-2000:]
+
+
 def test_locomotion_runs_the_chosen_experiments_in_order():
   from mjx_graphrl.errors import ConfigError
   from mjx_graphrl.studies.locomotion import EXPERIMENTS, settings

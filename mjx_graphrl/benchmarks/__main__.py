@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from mjx_graphrl.interrupt import exit_skipping_teardown
+from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 
 # name -> module with a `main(argv)`.
 BENCHMARKS = {
@@ -39,6 +39,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+  redeliver_swallowed_ctrl_c()
   code = main(sys.argv[1:])
   if code == 130:  # every finished row is written already
     exit_skipping_teardown(code)

@@ -9,7 +9,7 @@ import sys
 
 from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.interrupt import exit_skipping_teardown
+from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 from mjx_graphrl.studies import SCALES, STUDIES
 
 
@@ -56,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+  redeliver_swallowed_ctrl_c()
   code = main()
   if code == 130:  # runs save their own checkpoints, so nothing is left to write
     exit_skipping_teardown(code)
