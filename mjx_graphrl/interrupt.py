@@ -56,7 +56,9 @@ def redeliver_swallowed_ctrl_c() -> None:
     if unraisable.exc_type is KeyboardInterrupt:
       # As if SIGINT came again, from another thread a moment later: done here, its handler would run
       # at once, still inside the callback, and be lost the same way.
-      threading.Timer(0.1, _thread.interrupt_main).start()
+      timer = threading.Timer(0.1, _thread.interrupt_main)
+      timer.daemon = True  # a program that ends meanwhile does not wait for it
+      timer.start()
       return
     previous(unraisable)
 
