@@ -131,7 +131,7 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     multihost.initialize(**dist)  # before any JAX computation, so that jax.devices() spans all hosts
   seed = raw.get("seed")  # an int, or a string of one (${oc.env:SLURM_ARRAY_TASK_ID} resolves to a string)
   if isinstance(seed, str) and seed.strip().lstrip("-").isdigit():
-    raw["seed"] = seed = int(seed)
+    seed = int(seed)
   if isinstance(seed, bool) or not isinstance(seed, int):
     raise ConfigError(f"seed must be an integer, got {seed!r}")
   if raw.get("resume"):
@@ -167,10 +167,10 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     tmp.replace(run_dir / "config.yaml")
   if algo_name == "imitation":
     from mjx_graphrl.algos.imitation_run import run_imitation
-    run_imitation(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config)
+    run_imitation(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config)
   else:
     from mjx_graphrl.algos.ppo_run import run_ppo
-    run_ppo(run_dir, int(raw["seed"]), env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
+    run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
 
 
 # Settings a resumed run may change: where it runs and how far (a longer algo.total_timesteps extends

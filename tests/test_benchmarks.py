@@ -130,8 +130,6 @@ def test_scaling_runs_train_py_on_1_and_2_forced_devices_with_twice_the_envs(tmp
 
 def test_scaling_writes_each_run_row_when_it_finishes(tmp_path, monkeypatch):
   """A 2-device run that dies (or a time limit) must not lose the finished 1-device row."""
-  import json
-
   from mjx_graphrl.benchmarks import scaling
 
   def fake_run_one(devices, args, run_dir):
