@@ -112,7 +112,7 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   from mjx_graphrl.algos.imitation import ImitationConfig
   from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.config import build_config
-  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.envs import env_label, make_env
   from mjx_graphrl.errors import ConfigError
   from mjx_graphrl.policies import make_policy
 
@@ -158,7 +158,7 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
       raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 
-  default_dir = f"runs/{env_name}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+  default_dir = f"runs/{env_label(env_name, env_cfg)}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   if jax.process_index() == 0:  # atomically: the other processes of a resumed run may be reading it
@@ -219,4 +219,6 @@ def check_resume(run: Path, raw: dict) -> None:
 if __name__ == "__main__":
   check_group_choices(sys.argv[1:])
   check_overrides(sys.argv[1:])
+  from mjx_graphrl.interrupt import redeliver_swallowed_ctrl_c
+  redeliver_swallowed_ctrl_c()  # a Ctrl-C inside jax's garbage-collector callback still stops the run
   main()

@@ -66,6 +66,17 @@ def test_env_files_pick_defaults_and_list_every_field(env):
     assert (cfg.algo.name, cfg.policy.name) == ("ppo", "mlp")
 
 
+@pytest.mark.parametrize("env", sorted(p.stem for p in (CONFIGS / "env").glob("*.yaml")))
+def test_env_label_names_what_overrides_change(env):
+  from mjx_graphrl.envs import env_label
+
+  name, fields = as_dict(composed(f"env={env}").env)
+  assert env_label(name, fields) == name  # each preset agrees with what its registered name fixes
+  if name.startswith("legged"):
+    _, fields = as_dict(composed(f"env={env}", "env.num_legs=12").env)
+    assert env_label(name, fields) == f"{name}-num_legs=12"
+
+
 def test_thesis_preset_sets_the_seed_001_table():
   cfg = composed("env=legged18", "algo=ppo_thesis")
   a = cfg.algo

@@ -17,7 +17,7 @@ from tqdm.auto import tqdm
 
 from mjx_graphrl import checkpoint, multihost
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
-from mjx_graphrl.envs import make_env
+from mjx_graphrl.envs import env_label, make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.interrupt import StopRequest
 from mjx_graphrl.logger import CsvLogger
@@ -60,6 +60,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   run_dir = Path(run_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   env = make_env(env_name, **env_overrides)
+  label = env_label(env_name, env_overrides)  # legged6-num_legs=12 where an override changed the creature
   policy = make_policy(policy_name, env, **policy_overrides)
   fns = make_train(config, env, policy, sharding_for(config))
   init = jax.jit(jax.vmap(fns.init))
@@ -88,7 +89,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     print(f"resumed from {path} (update {done_updates})", flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
-             unit="step", unit_scale=True, desc=f"ppo {env_name} {policy_name}", disable=not main)
+             unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
   t0, last, rate = time.perf_counter(), {}, float("nan")
   sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})
   with StopRequest() as stop, ThreadPoolExecutor(max_workers=1 + len(sizes)) as pool:
@@ -123,7 +124,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   wall = time.perf_counter() - t0
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
-  print(f"{status}: {env_name} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
+  print(f"{status}: {label} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
         f"seed(s) on {jax.device_count()} device(s), eval return {ret:.4g},"
         f" last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
   return {**last, "interrupted": interrupted, "wall_s": wall}

@@ -26,6 +26,14 @@ def env_names() -> list[str]:
   return sorted(ENVS)
 
 
+def env_label(name: str, overrides: dict) -> str:
+  """What a run of `make_env(name, **overrides)` is called in run dirs and progress lines: the name,
+  plus each override that changes what the name fixes (`legged6-num_legs=12`, not `legged6`)."""
+  fixed = ENVS[name][2] if name in ENVS else {}
+  changed = [f"{k}={overrides[k]}" for k in fixed if k in overrides and overrides[k] != fixed[k]]
+  return "-".join([name, *changed])
+
+
 def make_env(name: str, **overrides) -> Env:
   """Build a registered env; `overrides` replace fields of its config (see that env's config class).
 
@@ -37,4 +45,4 @@ def make_env(name: str, **overrides) -> Env:
   return getattr(importlib.import_module(module), factory)(**{**fixed, **overrides})
 
 
-__all__ = ["ENVS", "Env", "State", "env_names", "make_env"]
+__all__ = ["ENVS", "Env", "State", "env_label", "env_names", "make_env"]
