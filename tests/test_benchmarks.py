@@ -81,6 +81,12 @@ def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(cap
   with pytest.raises(SystemExit) as e:  # the benchmark's own flags set these
     main(["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "num_envs=8"])
   assert e.value.code == 2 and "--ppo-set: set num_envs with --num-envs" in capsys.readouterr().err
+  with pytest.raises(SystemExit) as e:  # the seeds part's runs are checked up front too (it runs last)
+    main(["--parts", "policies", "seeds", "--policies", "mlp", "--seed-counts", "1", "0"])
+  assert e.value.code == 2 and "num_seeds must be an integer >= 1, got 0" in capsys.readouterr().err
+  with pytest.raises(SystemExit) as e:
+    main(["--parts", "seeds", "--seed-updates", "0"])
+  assert e.value.code == 2 and "--seed-updates must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_table_rounds_floats_and_dashes_missing_values():

@@ -16,7 +16,8 @@
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
 # (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SARGS (the study part),
 # SCSET (more --set overrides of scale1), JENVS/JBS (the jac part's creatures, default legged18, and
-# batch size, default 4096). One compile cache serves every part.
+# batch size, default 4096), SEEDARGS (more flags of seeds, e.g. "--seed-envs 16 --seed-updates 200").
+# One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache NCCL_NVLS_ENABLE=0
 B="python3 -m mjx_graphrl.benchmarks"
@@ -45,7 +46,7 @@ run_part() {
     scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null $SCSET --out $OUT/scale1.jsonl --plot $OUT/scale1.png; ls /tmp/scale/devices1 ;;
     legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
     brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
-    seeds) $B ppo --parts seeds --out $OUT/seeds.jsonl ;;
+    seeds) $B ppo --parts seeds $SEEDARGS --out $OUT/seeds.jsonl ;;
     breakdown) for extra in "" "--policy-set separate_critic=false" "--ppo-set num_minibatches=8"; do
         $B ppo --parts breakdown --policies recgcn --recgcn-precisions $PR $extra --out $OUT/breakdown.jsonl; done ;;
     egl) cat /etc/os-release | head -2; echo "caps=$NVIDIA_DRIVER_CAPABILITIES"; ls /usr/share/glvnd/egl_vendor.d/ 2>&1; ls /usr/lib/x86_64-linux-gnu | grep -i -E 'nvidia-(egl|gl)|EGL' ; egl_env
@@ -61,7 +62,7 @@ run_part() {
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET JENVS JBS  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET JENVS JBS SEEDARGS  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"

@@ -179,6 +179,8 @@ def main(argv: list[str]) -> int:
                       help="legged18 PPO settings (parts policies and breakdown), e.g. num_minibatches=8")
   parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
   parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
+  parser.add_argument("--seed-updates", type=int, default=20,
+                      help="PPO updates per run in the seeds part (in 4 jitted chunks, the first one warm-up)")
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   n_env = args.num_envs
@@ -186,6 +188,9 @@ def main(argv: list[str]) -> int:
   # lease, the targets' pair (mlp, recgcn) comes first.
   runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
   legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
+  for flag in ("seed_envs", "seed_updates"):
+    if getattr(args, flag) < 1:
+      parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
   try:  # a bad --policy-set, --ppo-set or budget fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
     ppo_set = parse_assignments(args.ppo_set, "--ppo-set")
@@ -194,6 +199,10 @@ def main(argv: list[str]) -> int:
         raise ConfigError(f"--ppo-set: set {key} with {flag}")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
     legged_cfg = legged_config(n_env, args.legged_steps, **ppo_set) if legged18 else None
+    seed_cfgs = [PPOConfig(num_envs=args.seed_envs, num_seeds=seeds, unroll_length=5, num_unrolls=16,
+                           num_minibatches=8, update_epochs=4,
+                           total_timesteps=args.seed_envs * 80 * args.seed_updates)
+                 for seeds in args.seed_counts] if "seeds" in args.parts else []
   except ConfigError as e:
     parser.error(str(e))
   info, rows = machine_info(), []
@@ -243,12 +252,12 @@ def main(argv: list[str]) -> int:
   if "seeds" in args.parts:
     env = make_env("legged6")
     single = None
-    for seeds in args.seed_counts:
-      cfg = PPOConfig(num_envs=args.seed_envs, num_seeds=seeds, unroll_length=5, num_unrolls=16,
-                      num_minibatches=8, update_epochs=4, total_timesteps=args.seed_envs * 80 * 20)
+    for cfg in seed_cfgs:
+      seeds = cfg.num_seeds
       r = train_timed(cfg, env, make_policy("gcn", env), 4, 1)
       single = single or r["steady_steps_per_s"]
-      rows.append({"benchmark": "ppo_seeds", "num_seeds": seeds, "envs_per_seed": args.seed_envs, **r,
+      rows.append({"benchmark": "ppo_seeds", "num_seeds": seeds, "envs_per_seed": args.seed_envs,
+                   "updates": cfg.num_updates, **r,
                    "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
       write_jsonl(rows[-1:], args.out)
 
