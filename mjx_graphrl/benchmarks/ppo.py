@@ -184,13 +184,13 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--out", default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   n_env = args.num_envs
+  for flag in ("seed_envs", "seed_updates"):
+    if getattr(args, flag) < 1:
+      parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
   # The legged18 runs of parts policies and breakdown; the default order puts gcn last: on a short device
   # lease, the targets' pair (mlp, recgcn) comes first.
   runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
   legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
-  for flag in ("seed_envs", "seed_updates"):
-    if getattr(args, flag) < 1:
-      parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
   try:  # a bad --policy-set, --ppo-set or budget fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
     ppo_set = parse_assignments(args.ppo_set, "--ppo-set")
@@ -253,10 +253,9 @@ def main(argv: list[str]) -> int:
     env = make_env("legged6")
     single = None
     for cfg in seed_cfgs:
-      seeds = cfg.num_seeds
       r = train_timed(cfg, env, make_policy("gcn", env), 4, 1)
       single = single or r["steady_steps_per_s"]
-      rows.append({"benchmark": "ppo_seeds", "num_seeds": seeds, "envs_per_seed": args.seed_envs,
+      rows.append({"benchmark": "ppo_seeds", "num_seeds": cfg.num_seeds, "envs_per_seed": args.seed_envs,
                    "updates": cfg.num_updates, **r,
                    "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
       write_jsonl(rows[-1:], args.out)
