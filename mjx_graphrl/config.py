@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import numbers
+import types
+import typing
 from typing import Any, TypeVar
+
+import numpy as np
 
 from mjx_graphrl.errors import ConfigError
 
@@ -17,13 +23,63 @@ def _freeze(value: Any) -> Any:
   return value
 
 
+def _is_a(value: Any, kind: Any) -> bool:
+  """Whether a config value fits a field's annotation: int (an int or a whole float, not a bool),
+  float (any number but a bool), bool, str, tuple[X, ...] / tuple[X, Y] (a tuple of such), X | Y.
+  Other annotations accept anything: their own checks see to them."""
+  is_bool = isinstance(value, (bool, np.bool_))
+  if kind is bool:
+    return is_bool
+  if kind is int:
+    return not is_bool and (isinstance(value, numbers.Integral)
+                            or (isinstance(value, numbers.Real) and float(value).is_integer()))
+  if kind is float:
+    return not is_bool and isinstance(value, numbers.Real)
+  if kind is str:
+    return isinstance(value, str)
+  origin, args = typing.get_origin(kind), typing.get_args(kind)
+  if origin in (typing.Union, types.UnionType):
+    return any(_is_a(value, a) for a in args)
+  if origin is tuple:
+    if not isinstance(value, tuple):
+      return False
+    items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+    return len(items) == len(value) and all(_is_a(v, a) for v, a in zip(value, items))
+  return True
+
+
+def _describe(kind: Any) -> str:
+  """How an error names what a field takes: 'an integer', 'a list of numbers', ..."""
+  plain = {bool: "true or false", int: "an integer", float: "a number", str: "a name (text)"}
+  if kind in plain:
+    return plain[kind]
+  origin, args = typing.get_origin(kind), typing.get_args(kind)
+  if origin in (typing.Union, types.UnionType):
+    return " or ".join(_describe(a) for a in args)
+  if origin is tuple:
+    item = {bool: "true/false", int: "integers", float: "numbers", str: "names"}.get(args[0], "values")
+    return f"a list of {item}" if len(args) == 2 and args[1] is Ellipsis else f"a list of {len(args)} {item}"
+  return str(kind)
+
+
+@functools.cache
+def _field_types(cls: type) -> dict[str, Any]:
+  return typing.get_type_hints(cls)
+
+
 def build_config(cls: type[T], overrides: dict[str, Any], what: str) -> T:
-  """`cls(**overrides)`, rejecting unknown keys with a ConfigError that lists the valid ones."""
+  """`cls(**overrides)`, rejecting unknown keys with a ConfigError that lists the valid ones, and a
+  value of the wrong kind (text where a number belongs, `maybe` for a switch) with one naming it."""
   names = [f.name for f in dataclasses.fields(cls)]
   unknown = sorted(set(overrides) - set(names))
   if unknown:
     raise ConfigError(f"unknown {what} option(s) {', '.join(unknown)}; valid options: {', '.join(names)}")
-  return cls(**{k: _freeze(v) for k, v in overrides.items()})
+  values = {k: _freeze(v) for k, v in overrides.items()}
+  kinds = _field_types(cls)
+  for k, v in values.items():
+    if not _is_a(v, kinds[k]):
+      raise ConfigError(f"{what}: {k} must be {_describe(kinds[k])}, got {v!r}")
+  return cls(**values)
 
 
 def parse_assignments(items: list[str], what: str) -> dict:

@@ -71,6 +71,9 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   ("algoo.lr=1", "error: unknown config key 'algoo.lr'; did you mean algo? (keys of the top level: "),
   ("algo.num_iterations=[1", "error: cannot parse the override 'algo.num_iterations=[1': "),
   ("seed=abc", "error: seed must be an integer, got 'abc'"),
+  # A value of the wrong kind is named, not a ValueError's traceback (nor, for a switch, accepted).
+  ("env.num_robots=abc", "error: consensus env: num_robots must be an integer, got 'abc'"),
+  ("env.weighted=maybe", "error: consensus env: weighted must be true or false, got 'maybe'"),
 ])
 def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   result = train(*arg.split(), timeout=120)

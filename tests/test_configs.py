@@ -66,6 +66,47 @@ def test_env_files_pick_defaults_and_list_every_field(env):
     assert (cfg.algo.name, cfg.policy.name) == ("ppo", "mlp")
 
 
+def wrong_kind(kind):
+  """A value no field of this annotation takes: text for numbers, switches and lists, a number for names."""
+  return 3 if kind is str or "str |" in str(kind) else "abc"
+
+
+def all_config_classes():
+  from mjx_graphrl.envs.brax_adapter import BraxEnvConfig
+  from mjx_graphrl.envs.legged import LeggedConfig
+  from mjx_graphrl.render import RenderConfig
+  return [*POLICY_CLASSES.values(), *ALGO_CLASSES.values(), ConsensusConfig, LeggedConfig, BraxEnvConfig,
+          RenderConfig]
+
+
+@pytest.mark.parametrize("cls", all_config_classes(), ids=lambda c: c.__name__)
+def test_a_value_of_the_wrong_kind_is_named_before_the_config_is_built(cls):
+  import typing
+
+  from mjx_graphrl.errors import ConfigError
+
+  kinds = typing.get_type_hints(cls)
+  assert set(kinds) == {f.name for f in dataclasses.fields(cls)}
+  for name, kind in kinds.items():
+    value = wrong_kind(kind)
+    with pytest.raises(ConfigError, match=f"^x: {name} must be .*, got {value!r}$"):
+      build_config(cls, {name: value}, "x")
+  for name in [n for n, kind in kinds.items() if kind is bool]:  # 0/1 or a word are not switches
+    for value in (1, "yes"):
+      with pytest.raises(ConfigError, match=f"^x: {name} must be true or false"):
+        build_config(cls, {name: value}, "x")
+
+
+def test_numbers_of_either_kind_and_lists_pass_the_kind_check():
+  import numpy as np
+
+  cfg = build_config(ConsensusConfig, {"num_robots": np.int64(8), "gain": 2, "weight_range": [1, 2.0],
+                                       "topology": ["random", "disk"], "weighted": np.bool_(True)}, "x")
+  assert (cfg.num_robots, cfg.gain, cfg.weight_range, cfg.topology) == (8, 2, (1, 2.0), ("random", "disk"))
+  with pytest.raises(Exception, match="must be a list of 2 numbers"):
+    build_config(ConsensusConfig, {"weight_range": [1, 2, 3]}, "x")
+
+
 @pytest.mark.parametrize("env", sorted(p.stem for p in (CONFIGS / "env").glob("*.yaml")))
 def test_env_label_names_what_overrides_change(env):
   from mjx_graphrl.envs import env_label
