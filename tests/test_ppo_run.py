@@ -63,6 +63,21 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
         assert a[k] == b[k], (k, a[k], b[k])
 
 
+def test_resuming_a_finished_run_says_there_is_nothing_to_train(tmp_path, capsys):
+  config = PPOConfig(**SMALL, total_timesteps=2 * 80, num_evals=5)
+  run = tmp_path / "run"
+  run_ppo(run, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
+  # More evaluations than updates: said, and one after each update.
+  assert "algo.num_evals=5 is more than the run's 2 updates" in capsys.readouterr().out
+  before = (run / "metrics.csv").read_text()
+  assert [r["eval_return"] != "" for r in read_rows(run / "metrics.csv")] == [True, True]
+  result = run_ppo(run, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, resume=str(run), tensorboard=False)
+  out = capsys.readouterr().out
+  assert "nothing to train" in out and "already ran 2 of the 2 updates" in out and "larger algo.total_timesteps" in out
+  assert "eval return nan" not in out and result["updates"] == 2
+  assert (run / "metrics.csv").read_text() == before
+
+
 def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
   run_dir = tmp_path / "run"
   args = ["algo=ppo", "policy=gcn", "policy.hidden_size=8", "algo.total_timesteps=800000", "algo.num_envs=8",

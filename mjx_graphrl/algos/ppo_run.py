@@ -77,6 +77,13 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
     state = multihost.to_global(checkpoint.restore(path, state))
+    done = int(multihost.to_host(state.update)[0])
+    if done >= config.num_updates:  # nothing left: say so instead of a summary of no training
+      if main:
+        print(f"nothing to train: {resume} already ran {done} of the {config.num_updates} updates "
+              f"({config.num_updates * config.steps_per_update:,} env steps) that algo.total_timesteps="
+              f"{config.total_timesteps} asks for; give a larger algo.total_timesteps to continue it", flush=True)
+      return {"interrupted": False, "wall_s": 0.0, "updates": done}
   writer = None
   if tensorboard and main:
     from tensorboardX import SummaryWriter
@@ -87,6 +94,9 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   done_updates = int(multihost.to_host(state.update)[0])
   if resume and main:
     print(f"resumed from {path} (update {done_updates})", flush=True)
+  if config.num_evals > config.num_updates and main:
+    print(f"note: algo.num_evals={config.num_evals} is more than the run's {config.num_updates} updates: "
+          "evaluating after each update", flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
@@ -94,7 +104,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})
   with StopRequest() as stop, ThreadPoolExecutor(max_workers=1 + len(sizes)) as pool:
     chunk_exe = {n: compile_ahead(pool, chunk, state, n) for n in sizes}
-    eval_exe = compile_ahead(pool, evaluate, state, eval_keys) if bounds else None  # None: resumed a finished run
+    eval_exe = compile_ahead(pool, evaluate, state, eval_keys)
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
