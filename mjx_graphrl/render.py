@@ -83,6 +83,7 @@ class LoadedPolicy(NamedTuple):
   params: Any
   obs_stats: Any
   squash: bool  # the env receives tanh(mean) (PPO's tanh_normal) instead of the mean
+  label: str = ""  # how messages name the env: env_label's `legged6-num_legs=8` (empty: env_name)
 
 
 # -- loading -------------------------------------------------------------------------------------------
@@ -113,7 +114,7 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   graph policies run on any size). The checkpoint's `like` state is built from shapes only (eval_shape).
   """
   from mjx_graphrl import checkpoint
-  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.envs import env_label, make_env
   from mjx_graphrl.policies import make_policy
 
   raw = read_run_config(run_dir)
@@ -150,14 +151,15 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   policy = make_policy(policy_name, env, **policy_cfg) if env_overrides else policy
   if stats is not None and "state" in stats and stats["state"].mean.shape[-1] != env.observation_size:
     stats = {k: v for k, v in stats.items() if k != "state"}  # flat-obs stats of another size
-  return LoadedPolicy(env_name, env, policy, params, stats, squash)
+  label = env_label(env_name, {**env_cfg, **(env_overrides or {})})
+  return LoadedPolicy(env_name, env, policy, params, stats, squash, label)
 
 
 def untrained(env_name: str, policy_name: str | None = None, env_overrides: dict | None = None,
               policy_overrides: dict | None = None, seed: int = 0) -> LoadedPolicy:
   """A freshly initialized policy (no checkpoint): what a run starts from. Creatures get PPO's
   tanh-squashed actions, the swarm the raw mean (as imitation trains it)."""
-  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.envs import env_label, make_env
   from mjx_graphrl.policies import make_policy
 
   env = make_env(env_name, **(env_overrides or {}))
@@ -165,7 +167,7 @@ def untrained(env_name: str, policy_name: str | None = None, env_overrides: dict
   policy = make_policy(policy_name, env, **(policy_overrides or {}))
   obs = env.reset(jax.random.PRNGKey(seed)).obs
   params = policy.init(jax.random.PRNGKey(seed + 1), obs)
-  return LoadedPolicy(env_name, env, policy, params, None, not _is_swarm(env))
+  return LoadedPolicy(env_name, env, policy, params, None, not _is_swarm(env), env_label(env_name, env_overrides or {}))
 
 
 def _is_swarm(env) -> bool:
@@ -461,6 +463,11 @@ def main(argv: list[str] | None = None) -> int:
                                          ("steps", "fps", "every", "width", "height", "seed")}, "render")
     check_writable(args.out)
     env_set = parse_assignments(args.env_set, "render: --env-set")
+    if args.untrained and args.run_dir:
+      raise ConfigError(f"render: --untrained draws a fresh policy; drop it to render the run {args.run_dir}, "
+                        "or drop the run directory")
+    if not args.untrained and (args.env or args.policy or args.policy_set):
+      raise ConfigError("render: --env, --policy and --policy-set go with --untrained (a run directory names its own)")
     if args.untrained:
       if not args.env:
         raise ConfigError("render: --untrained needs --env NAME")
@@ -470,14 +477,15 @@ def main(argv: list[str] | None = None) -> int:
       if not args.run_dir:
         raise ConfigError("render: give a run directory, or --untrained --env NAME")
       loaded = load_run(args.run_dir, env_set)
-    print(f"rendering {config.steps} steps of {loaded.env_name} {loaded.policy.name} to {args.out} (the rollout "
+    name = loaded.label or loaded.env_name
+    print(f"rendering {config.steps} steps of {name} {loaded.policy.name} to {args.out} (the rollout "
           "compiles first)", file=sys.stderr, flush=True)
     result = render(loaded, args.out, config)
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   print(f"wrote {result['path']}: {result['frames']} frames ({config.steps} steps, every {result['every']}), "
-        f"{loaded.env_name} {loaded.policy.name}, return {result['return']:.4g}")
+        f"{name} {loaded.policy.name}, return {result['return']:.4g}")
   return 0
 
 

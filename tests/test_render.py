@@ -46,9 +46,11 @@ def test_untrained_creature_renders_with_mujoco_to_mp4(tmp_path):
 
   out = tmp_path / "walk.mp4"
   result = cli("--untrained", "--env", "legged6", "--policy", "recgcn", "--policy-set", "k=2", "hidden_size=16",
-               "--steps", "6", "--every", "1", "--width", "160", "--height", "120", "--out", str(out))
+               "--steps", "6", "--every", "1", "--width", "160", "--height", "120", "--out", str(out),
+               "--env-set", "num_legs=8")
   assert result.returncode == 0, result.stderr[-3000:]
   assert f"wrote {out}: 7 frames" in result.stdout
+  assert "legged6-num_legs=8 recgcn" in result.stdout  # named for the creature it drew, not legged6
   assert_moving_video(iio.imread(out), 7, 120, 160)
 
 
@@ -90,6 +92,12 @@ def test_bad_input_is_one_line(tmp_path):
     "error: render: unknown video format '.avi'; valid choices: .gif, .mp4")
   result = cli(str(tmp_path), "--out", str(tmp_path / "x.gif"), timeout=120)
   assert result.returncode == 2 and "config.yaml not found" in result.stderr
+  # A run directory with the flags of an untrained policy is refused, not half-ignored.
+  result = cli(str(tmp_path), "--untrained", "--env", "consensus", "--out", str(tmp_path / "x.gif"), timeout=120)
+  assert result.returncode == 2 and "error: render: --untrained draws a fresh policy; drop it" in result.stderr
+  result = cli(str(tmp_path), "--env", "legged6", "--out", str(tmp_path / "x.gif"), timeout=120)
+  assert result.returncode == 2
+  assert "error: render: --env, --policy and --policy-set go with --untrained" in result.stderr
   with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
     RenderConfig(steps=0)
 
