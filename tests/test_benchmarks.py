@@ -146,9 +146,19 @@ def test_scaling_writes_each_run_row_when_it_finishes(tmp_path, monkeypatch):
   monkeypatch.setattr(scaling, "run_one", fake_run_one)
   out = tmp_path / "scaling.jsonl"
   with pytest.raises(SystemExit, match="2 device"):
-    scaling.main(["--cpu", "--devices", "1", "2", "--evals", "2", "--run-root", str(tmp_path), "--out", str(out)])
+    scaling.main(["--cpu", "--devices", "1", "2", "--evals", "4", "--run-root", str(tmp_path), "--out", str(out)])
   (row,) = (json.loads(line) for line in out.read_text().splitlines())
   assert row["devices"] == 1 and row["speedup"] == 1.0 and row["device"] == "cpu"
+
+
+def test_scaling_summary_leaves_out_the_compile_chunk_and_warns_when_there_is_no_other(capsys):
+  from mjx_graphrl.benchmarks.scaling import summarize
+
+  chunk = lambda rate, s: {"updates": 2, "env_steps": 10, "eval_return": 1.0, "env_steps_per_s": rate, "chunk_s": s}
+  two = summarize([chunk(10.0, 40.0), chunk(500.0, 1.0)])
+  assert (two["steady_steps_per_s"], two["update_s"]) == (500.0, 0.5) and "warning" not in capsys.readouterr().err
+  one = summarize([chunk(10.0, 40.0)])
+  assert one["steady_steps_per_s"] == 10.0 and "warning: a run of one chunk" in capsys.readouterr().err
 
 
 def test_scaling_rejects_bad_input_before_training(tmp_path):
@@ -156,7 +166,9 @@ def test_scaling_rejects_bad_input_before_training(tmp_path):
 
   from mjx_graphrl.benchmarks.scaling import main
 
-  for bad in (["--devices", "1", "2", "--evals", "3"], ["--devices", "0"], ["--set", "algo.num_envs=64"]):
+  # (--evals 2 on 2 devices: one chunk, which waits on the compile, so no steady rate.)
+  for bad in (["--devices", "1", "2", "--evals", "3"], ["--devices", "0"], ["--set", "algo.num_envs=64"],
+              ["--devices", "1", "2", "--evals", "2"]):
     with pytest.raises(SystemExit) as e:
       main(["--cpu", "--run-root", str(tmp_path / "r"), *bad])
     assert e.value.code == 2

@@ -54,6 +54,9 @@ def read_chunks(metrics_csv: Path) -> list[dict]:
 def summarize(chunks: list[dict]) -> dict:
   """Steady rate and seconds per update from the chunks after the first (all of them if only one)."""
   steady = chunks[1:] or chunks
+  if len(chunks) < 2:  # its one chunk waited on the compile: the rate is no steady rate
+    print("warning: a run of one chunk: its rate includes the compile; give more --timesteps or --evals",
+          file=sys.stderr, flush=True)
   return {"chunks": len(chunks), "steady_steps_per_s": statistics.median(c["env_steps_per_s"] for c in steady),
           "update_s": statistics.median(c["chunk_s"] / c["updates"] for c in steady),
           "env_steps": chunks[-1]["env_steps"], "final_return": chunks[-1]["eval_return"]}
@@ -153,6 +156,9 @@ def main(argv: list[str]) -> int:
   if args.evals < 1 or any(args.evals % d for d in args.devices):
     p.error(f"--evals ({args.evals}) must be a positive multiple of every device count {args.devices}, so "
             "that every run's chunks hold the same number of updates")
+  if args.evals // max(args.devices) < 2:
+    p.error(f"--evals ({args.evals}) gives the {max(args.devices)}-device run fewer than 2 chunks; its steady rate "
+            f"leaves out the first (compile) chunk: use --evals >= {2 * max(args.devices)}")
   if args.envs_per_device < 1 or args.timesteps < 1:
     p.error("--envs-per-device and --timesteps must be >= 1")
   fixed = [s for s in args.set if s.lstrip("+").partition("=")[0] in FIXED_KEYS]
