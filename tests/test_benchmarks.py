@@ -198,3 +198,15 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):
   assert err.strip().splitlines()[-1].startswith("interrupted: the JSON rows printed above are kept"), err[-2000:]
   rows = [json.loads(line) for line in out.read_text().splitlines()]
   assert [r["num_envs"] for r in rows] == [4] and json.loads(first) == rows[0]
+
+
+def test_help_lists_every_benchmark_with_what_it_measures(capsys):
+  import importlib
+
+  from mjx_graphrl.benchmarks.__main__ import BENCHMARKS, main
+
+  assert main(["--help"]) == 0 and main([]) == 2  # no name: the list, and a failing exit
+  text = capsys.readouterr().out
+  for name, (module, what) in BENCHMARKS.items():
+    assert f"  {name}" in text and what in text
+    assert callable(importlib.import_module(module).main)
