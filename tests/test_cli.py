@@ -32,6 +32,7 @@ def test_default_run_writes_the_run_directory(tmp_path):
   eval_rows = list(csv.DictReader((run_dir / "eval.csv").open()))
   assert {(r["topology"], r["N"]) for r in eval_rows} == {(t, n) for t in ("complete", "weak") for n in ("6", "20")}
   assert "| complete | 20 |" in result.stdout and "done: 4 iterations" in result.stdout
+  assert "(trained on N=6) on 2 topologies x N in [6, 20]" in result.stdout  # which N it learned on
 
 
 def test_compile_cache_null_is_off_also_under_the_environment_variable(tmp_path):

@@ -67,8 +67,8 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
     plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],
                       run_dir / "loss.png", "imitation loss (MSE to expert)", log=True)
   base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
-  print(f"evaluating expert vs {policy_name} on {len(config.eval_topologies)} topologies x "
-        f"N in {list(config.eval_sizes)} ...", flush=True)
+  print(f"evaluating expert vs {policy_name} (trained on N={env.num_robots}) on {len(config.eval_topologies)} "
+        f"topologies x N in {list(config.eval_sizes)} ...", flush=True)
   rows, curves = consensus_evaluation(base_env, policy_name, policy_overrides, state.params,
                                       config.eval_topologies, config.eval_sizes, config.eval_envs,
                                       config.eval_steps, jax.random.PRNGKey(seed + 1))
