@@ -109,7 +109,7 @@ def test_any_even_leg_count_through_config():
 @pytest.mark.parametrize("overrides, message", [
   ({"num_legs": 7}, "even integer >= 4"),
   ({"num_legs": 2}, "even integer >= 4"),
-  ({"num_legs": 6.5}, "even integer >= 4"),
+  ({"num_legs": 6.5}, "num_legs must be an integer, got 6.5"),
   ({"joints_per_leg": 0}, "joints_per_leg must be an integer >= 1"),
   ({"frame_skip": 0}, "frame_skip"),
   ({"healthy_z_range": (1.0, 0.5)}, "healthy_z_range"),

@@ -235,7 +235,7 @@ def test_hidden_state_carries_and_resets_on_done():
 
 @pytest.mark.parametrize("overrides, match", [
   ({"k": 0}, "k \\(the Chebyshev filter size K\\) must be an integer >= 1, got 0"),
-  ({"k": 1.5}, "Chebyshev filter size"),
+  ({"k": 1.5}, "k must be an integer, got 1.5"),
   ({"hidden_size": 0}, "hidden_size must be an integer >= 1"),
   ({"hidden_size": -3}, "hidden_size"),
   ({"num_layers": 0}, "num_layers"),

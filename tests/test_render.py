@@ -86,18 +86,19 @@ def test_a_trained_multi_seed_ppo_run_renders_from_its_checkpoint(tmp_path):
   assert_moving_video(iio.imread(out), 11, 150, 200)
 
 
-def test_bad_input_is_one_line(tmp_path):
+def test_bad_input_is_one_line(tmp_path, capsys):
   result = cli("--untrained", "--env", "consensus", "--out", str(tmp_path / "x.avi"), timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == (
     "error: render: unknown video format '.avi'; valid choices: .gif, .mp4")
   result = cli(str(tmp_path), "--out", str(tmp_path / "x.gif"), timeout=120)
   assert result.returncode == 2 and "config.yaml not found" in result.stderr
-  # A run directory with the flags of an untrained policy is refused, not half-ignored.
-  result = cli(str(tmp_path), "--untrained", "--env", "consensus", "--out", str(tmp_path / "x.gif"), timeout=120)
-  assert result.returncode == 2 and "error: render: --untrained draws a fresh policy; drop it" in result.stderr
-  result = cli(str(tmp_path), "--env", "legged6", "--out", str(tmp_path / "x.gif"), timeout=120)
-  assert result.returncode == 2
-  assert "error: render: --env, --policy and --policy-set go with --untrained" in result.stderr
+  # A run directory with the flags of an untrained policy is refused, not half-ignored (in process:
+  # the check comes before anything is built).
+  from mjx_graphrl.render import main
+  assert main([str(tmp_path), "--untrained", "--env", "consensus", "--out", str(tmp_path / "x.gif")]) == 2
+  assert "error: render: --untrained draws a fresh policy; drop it" in capsys.readouterr().err
+  assert main([str(tmp_path), "--env", "legged6", "--out", str(tmp_path / "x.gif")]) == 2
+  assert "error: render: --env, --policy and --policy-set go with --untrained" in capsys.readouterr().err
   with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
     RenderConfig(steps=0)
 
