@@ -77,13 +77,13 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
     state = multihost.to_global(checkpoint.restore(path, state))
-    done = int(multihost.to_host(state.update)[0])
-    if done >= config.num_updates:  # nothing left: say so instead of a summary of no training
-      if main:
-        print(f"nothing to train: {resume} already ran {done} of the {config.num_updates} updates "
-              f"({config.num_updates * config.steps_per_update:,} env steps) that algo.total_timesteps="
-              f"{config.total_timesteps} asks for; give a larger algo.total_timesteps to continue it", flush=True)
-      return {"interrupted": False, "wall_s": 0.0, "updates": done}
+  done_updates = int(multihost.to_host(state.update)[0])
+  if resume and done_updates >= config.num_updates:  # nothing left: say so, not a summary of no training
+    if main:
+      print(f"nothing to train: {resume} already ran {done_updates} of the {config.num_updates} updates "
+            f"({config.num_updates * config.steps_per_update:,} env steps) that algo.total_timesteps="
+            f"{config.total_timesteps} asks for; give a larger algo.total_timesteps to continue it", flush=True)
+    return {"interrupted": False, "wall_s": 0.0, "updates": done_updates}
   writer = None
   if tensorboard and main:
     from tensorboardX import SummaryWriter
@@ -91,7 +91,6 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
 
   steps_per_update = config.steps_per_update
   eval_keys = multihost.to_global(_seed_keys(seed + 10_000, config.num_seeds))
-  done_updates = int(multihost.to_host(state.update)[0])
   if resume and main:
     print(f"resumed from {path} (update {done_updates})", flush=True)
   if config.num_evals > config.num_updates and main:
