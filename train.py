@@ -92,11 +92,14 @@ def main() -> None:
 
   @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base=None)
   def run(cfg) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
     from mjx_graphrl.errors import ConfigError
 
     raw = OmegaConf.to_container(cfg, resolve=True)
+    preset = HydraConfig.get().runtime.choices.get("algo")  # the algo/ file: ppo or ppo_thesis
     try:
-      launch(raw, OmegaConf.to_yaml(cfg, resolve=True))  # as run: interpolations resolved
+      launch(raw, OmegaConf.to_yaml(cfg, resolve=True), preset)  # as run: interpolations resolved
     except ConfigError as e:
       print(f"error: {e}", file=sys.stderr)
       sys.exit(2)
@@ -105,10 +108,13 @@ def main() -> None:
 
 
 ALGOS = ("imitation", "ppo")
+TOP_KEYS = ("env", "policy", "algo", "seed", "resume", "run_dir", "compile_cache", "distributed")
+DISTRIBUTED_KEYS = ("enabled", "coordinator_address", "num_processes", "process_id")
 
 
-def launch(raw: dict, resolved_yaml: str) -> None:
-  """Build env, policy and algorithm config from the composed dict, then train."""
+def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
+  """Build env, policy and algorithm config from the composed dict, then train. `preset` (the algo/
+  file chosen) names the default run dir, so that ppo_thesis and ppo runs tell apart."""
   from mjx_graphrl.algos.imitation import ImitationConfig
   from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.config import build_config
@@ -122,6 +128,11 @@ def launch(raw: dict, resolved_yaml: str) -> None:
   if algo_name not in ALGOS:
     raise ConfigError(f"unknown algorithm name '{algo_name}'; valid choices: {', '.join(ALGOS)}")
   dist = dict(raw.get("distributed") or {})
+  # A key added with `+key=value` that nothing reads would be ignored without a word.
+  for where, keys, known in (("the top level", raw, TOP_KEYS), ("distributed", dist, DISTRIBUTED_KEYS)):
+    unknown = sorted(set(keys) - set(known))
+    if unknown:
+      raise ConfigError(f"unknown config key(s) of {where}: {', '.join(unknown)}; valid: {', '.join(known)}")
   if dist.pop("enabled", False):
     if algo_name != "ppo":
       raise ConfigError(f"distributed runs train with algo=ppo only, not algo={algo_name}")
@@ -158,7 +169,8 @@ def launch(raw: dict, resolved_yaml: str) -> None:
     if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
       raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 
-  default_dir = f"runs/{env_label(env_name, env_cfg)}-{policy_name}-{algo_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+  method = config.mode if algo_name == "imitation" else (preset or algo_name)  # dagger or bc; ppo or ppo_thesis
+  default_dir = f"runs/{env_label(env_name, env_cfg)}-{policy_name}-{method}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   if jax.process_index() == 0:  # atomically: the other processes of a resumed run may be reading it

@@ -10,7 +10,7 @@ sets `egl` where an NVIDIA device is visible and `osmesa` elsewhere (Debian: `ap
 libosmesa6`); set MUJOCO_GL yourself before importing anything else to choose.
 
   python -m mjx_graphrl.render runs/legged6-recgcn-ppo-... --out walk.mp4
-  python -m mjx_graphrl.render runs/consensus-consensus-imitation-... --out swarm.gif --env-set num_robots=20
+  python -m mjx_graphrl.render runs/consensus-consensus-dagger-... --out swarm.gif --env-set num_robots=20
   python -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out random.gif --steps 50
 """
 

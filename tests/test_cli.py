@@ -1,6 +1,7 @@
 """train.py as a user runs it: a tiny default run end to end, and one-line errors for bad input."""
 
 import csv
+import re
 import subprocess
 import sys
 
@@ -12,15 +13,17 @@ TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8
         "algo.eval_topologies=[complete,weak]", "algo.eval_envs=2", "algo.eval_steps=20"]
 
 
-def train(*args, timeout=300):
+def train(*args, timeout=300, cwd=ROOT):
   return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
-                        timeout=timeout, cwd=ROOT, check=False)
+                        timeout=timeout, cwd=cwd, check=False)
 
 
 def test_default_run_writes_the_run_directory(tmp_path):
-  run_dir, cache = tmp_path / "run", tmp_path / "xla-cache"
-  result = train(*TINY, f"run_dir={run_dir}", f"compile_cache={cache}")
+  cache = tmp_path / "xla-cache"
+  result = train(*TINY, f"compile_cache={cache}", cwd=tmp_path)  # no run_dir: the dated default under ./runs
   assert result.returncode == 0, result.stderr[-3000:]
+  (run_dir,) = (tmp_path / "runs").iterdir()
+  assert re.fullmatch(r"consensus-consensus-dagger-\d{8}-\d{6}", run_dir.name), run_dir.name  # mode, not "imitation"
   assert any(p.name.startswith("jit_") for p in cache.iterdir())  # the persistent compilation cache
   for name in ("config.yaml", "metrics.csv", "eval.md", "eval.csv", "consensus.png", "loss.png"):
     assert (run_dir / name).is_file(), name
@@ -75,6 +78,9 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   # A value of the wrong kind is named, not a ValueError's traceback (nor, for a switch, accepted).
   ("env.num_robots=abc", "error: consensus env: num_robots must be an integer, got 'abc'"),
   ("env.weighted=maybe", "error: consensus env: weighted must be true or false, got 'maybe'"),
+  # A key added that nothing reads would be ignored without a word.
+  ("+foo=1", "error: unknown config key(s) of the top level: foo; valid: env, policy, algo, seed,"),
+  ("+distributed.port=1", "error: unknown config key(s) of distributed: port; valid: enabled,"),
 ])
 def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   result = train(*arg.split(), timeout=120)

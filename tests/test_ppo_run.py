@@ -28,12 +28,13 @@ def read_rows(path):
 
 
 def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
-  run_dir = tmp_path / "run"
   args = ["env=legged6", "policy=recgcn", "policy.k=2", "policy.hidden_size=16", "algo.total_timesteps=320",
-          "algo.num_envs=4", "algo.eval_envs=2", "env.episode_length=20", f"run_dir={run_dir}"]
+          "algo.num_envs=4", "algo.eval_envs=2", "env.episode_length=20"]
   result = subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
-                          timeout=600, cwd=ROOT, check=False)
+                          timeout=600, cwd=tmp_path, check=False)
   assert result.returncode == 0, result.stderr[-3000:]
+  (run_dir,) = (tmp_path / "runs").iterdir()  # the dated default, naming the algo preset the env chose
+  assert run_dir.name.startswith("legged6-recgcn-ppo-2"), run_dir.name
   rows = read_rows(run_dir / "metrics.csv")
   assert [int(r["update"]) for r in rows] == [1] and np.isfinite(float(rows[-1]["eval_return"]))
   assert (run_dir / "checkpoints" / "1").is_dir() and any((run_dir / "tb").iterdir())
