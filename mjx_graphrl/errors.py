@@ -3,3 +3,21 @@
 
 class ConfigError(ValueError):
   """A bad name or value in a config: its message is one line meant for the user."""
+
+
+def check_output_path(path, what: str, directory: bool = False) -> None:
+  """Raise ConfigError unless `path` can be written as a file (or, with directory=True, made a
+  directory): a file must not be an existing directory, a directory not an existing file, and no folder
+  above it an existing file. Checked before the work whose result it holds, not after."""
+  from pathlib import Path
+
+  path = Path(path).expanduser()
+  if directory and path.exists() and not path.is_dir():
+    raise ConfigError(f"{what}: {path} is a file, not a directory")
+  if not directory and path.is_dir():
+    raise ConfigError(f"{what}: {path} is a directory, not a file name")
+  for parent in path.parents:
+    if parent.exists():
+      if not parent.is_dir():
+        raise ConfigError(f"{what}: cannot write {path}: {parent} is a file, not a directory")
+      return

@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_graphrl.config import build_config, check, parse_assignments
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ConfigError, check_output_path
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 # The policy an env trains by default (configs/env/*.yaml), for --untrained without --policy.
@@ -95,7 +95,12 @@ def read_run_config(run_dir: str | Path) -> dict:
   path = Path(run_dir) / "config.yaml"
   if not path.is_file():
     raise ConfigError(f"render: {path} not found (is {run_dir} a run directory?)")
-  raw = yaml.safe_load(path.read_text())
+  try:
+    raw = yaml.safe_load(path.read_text())
+  except yaml.YAMLError as e:
+    raise ConfigError(f"render: {path} is not readable YAML ({str(e).splitlines()[0]})") from None
+  if not isinstance(raw, dict):
+    raise ConfigError(f"render: {path} holds no run config (a train.py run writes env, policy and algo sections)")
   for key in ("env", "policy", "algo"):
     if not isinstance(raw.get(key), dict) or "name" not in raw[key]:
       raise ConfigError(f"render: {path} has no '{key}' section with a name")
@@ -121,10 +126,16 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   env_name, env_cfg = _split(raw["env"])
   policy_name, policy_cfg = _split(raw["policy"])
   algo_name, algo_cfg = _split(raw["algo"])
+  train_env = make_env(env_name, **env_cfg)
+  env = make_env(env_name, **{**env_cfg, **(env_overrides or {})}) if env_overrides else train_env
+  label = env_label(env_name, {**env_cfg, **(env_overrides or {})})
+  if policy_name == "mlp" and env.observation_size != train_env.observation_size:  # graph policies fit any size
+    raise ConfigError(f"render: an mlp reads a flat observation of one size: this one was trained on "
+                      f"{env_label(env_name, env_cfg)} ({train_env.observation_size}), {label} has "
+                      f"{env.observation_size}; only graph policies (gcn, recgcn) run on another size")
   path = checkpoint.latest(Path(run_dir) / "checkpoints")
   if path is None:
     raise ConfigError(f"render: no checkpoint under {Path(run_dir) / 'checkpoints'}")
-  train_env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, train_env, **policy_cfg)
   zeros = lambda tree: jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), tree)
   if algo_name == "ppo":
@@ -147,11 +158,9 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
     params, stats, squash = state.params, None, False
   else:
     raise ConfigError(f"render: unknown algorithm '{algo_name}' in {run_dir}/config.yaml")
-  env = make_env(env_name, **{**env_cfg, **(env_overrides or {})}) if env_overrides else train_env
   policy = make_policy(policy_name, env, **policy_cfg) if env_overrides else policy
   if stats is not None and "state" in stats and stats["state"].mean.shape[-1] != env.observation_size:
     stats = {k: v for k, v in stats.items() if k != "state"}  # flat-obs stats of another size
-  label = env_label(env_name, {**env_cfg, **(env_overrides or {})})
   return LoadedPolicy(env_name, env, policy, params, stats, squash, label)
 
 
@@ -383,6 +392,7 @@ def _mp4_writer():
 def check_writable(path: str | Path) -> str:
   """video_suffix(path), and for .mp4 that its writer is installed: checked before the rollout compiles."""
   suffix = video_suffix(path)
+  check_output_path(path, "render")
   if suffix == ".mp4":
     _mp4_writer()
   return suffix

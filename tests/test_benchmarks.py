@@ -83,10 +83,10 @@ def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(cap
   assert e.value.code == 2 and "--ppo-set: set num_envs with --num-envs" in capsys.readouterr().err
   with pytest.raises(SystemExit) as e:  # the seeds part's runs are checked up front too (it runs last)
     main(["--parts", "policies", "seeds", "--policies", "mlp", "--seed-counts", "1", "0"])
-  assert e.value.code == 2 and "num_seeds must be an integer >= 1, got 0" in capsys.readouterr().err
+  assert e.value.code == 2 and "argument --seed-counts: expected a whole number >= 1, got 0" in capsys.readouterr().err
   with pytest.raises(SystemExit) as e:
     main(["--parts", "seeds", "--seed-updates", "0"])
-  assert e.value.code == 2 and "--seed-updates must be >= 1, got 0" in capsys.readouterr().err
+  assert e.value.code == 2 and "argument --seed-updates: expected a whole number >= 1, got 0" in capsys.readouterr().err
 
 
 def test_table_rounds_floats_and_dashes_missing_values():
@@ -210,3 +210,40 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   for name, (module, what) in BENCHMARKS.items():
     assert f"  {name}" in text and what in text
     assert callable(importlib.import_module(module).main)
+
+
+@pytest.mark.parametrize("bench,args,message", [
+  ("consensus", ["--steps-per-call", "0"], "argument --steps-per-call: expected a whole number >= 1, got 0"),
+  ("consensus", ["--batch-sizes", "-4"], "argument --batch-sizes: expected a whole number >= 1, got -4"),
+  # Every swarm is built before the first is timed: 'complete' is not measured before 'bogus' fails.
+  ("consensus", ["--sizes", "6", "--batch-sizes", "2", "--topologies", "complete", "bogus"],
+   "error: consensus: unknown topology 'bogus'"),
+  ("consensus", ["--batch-sizes", "2", "--out", "<file>/rows.jsonl"], "is a file, not a directory"),
+  ("envs", ["--window", "0"], "argument --window: expected a whole number >= 1, got 0"),
+  ("envs", ["--batch-sizes", "-2"], "--batch-sizes takes whole numbers of envs >= 1, got -2"),
+  ("policies", ["--legs", "5"], "error: centipede: need an even num_legs >= 2"),
+  ("policies", ["--env", "consensus"], "error: policies: --env consensus has no static creature graph"),
+  ("policies", ["--env", "legged6", "--legs", "30"], "--env takes its graph and F from the env"),
+  ("policies", ["--policies", "gcn", "recgcn", "--k", "0", "--batch-sizes", "2"], "error: recgcn policy: k"),
+  ("ppo", ["--chunks", "0"], "argument --chunks: expected a whole number >= 1, got 0"),
+  ("ppo", ["--chunks", "4", "--warmup-chunks", "4"], "--warmup-chunks must be in 0..--chunks - 1 (3), got 4"),
+  ("ppo", ["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "update_epochs=1"],
+   "error: --parts breakdown needs update_epochs >= 2"),
+  ("scaling", ["--cpu", "--plot", "curves.txt"], "curves.txt: give a figure file ending in .png, .pdf"),
+  ("scaling", ["--cpu", "--plot", "<file>/curves.png"], "is a file, not a directory"),
+  ("scaling", ["--cpu", "--run-root", "<file>"], "--run-root"),
+])
+def test_benchmarks_refuse_bad_input_before_measuring_anything(bench, args, message, tmp_path, capsys):
+  """A bad number, name or output path is one error (exit 2) before anything is timed: not a
+  traceback after the measurements, nor a row of nonsense rates."""
+  from mjx_graphrl.benchmarks.__main__ import main
+
+  a_file = tmp_path / "a_file"
+  a_file.write_text("")
+  try:
+    code = main([bench, *(a.replace("<file>", str(a_file)) for a in args)])
+  except SystemExit as e:  # argparse's parser.error
+    code = e.code
+  out = capsys.readouterr()
+  assert code == 2 and message in out.err, out.err
+  assert "{" not in out.out and "Traceback" not in out.err  # no JSON row: nothing was measured

@@ -44,6 +44,8 @@ def test_cli_writes_the_generator_output(tmp_path):
   assert out.read_text() == creature_xml(CreatureSpec(num_legs=8, joints_per_leg=3, torso_joints=True))
   bad = subprocess.run(cmd[:4] + ["7"], check=False, cwd=ROOT, capture_output=True, text=True)
   assert bad.returncode == 2 and "even integer >= 4" in bad.stderr
+  from mjx_graphrl.envs.creatures import main  # an --out that is a folder: one line, nothing written
+  assert main(["--out", str(tmp_path)]) == 2
 
 
 def test_loads_in_c_and_mjx(creature):

@@ -101,6 +101,19 @@ def test_bad_input_is_one_line(tmp_path, capsys):
   assert "error: render: --env, --policy and --policy-set go with --untrained" in capsys.readouterr().err
   with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
     RenderConfig(steps=0)
+  # A broken config.yaml, and an mlp asked to drive a swarm of another size (its input has one size).
+  run = tmp_path / "run"
+  run.mkdir()
+  for text, expected in (("{{{: bad", "config.yaml is not readable YAML"), ("", "config.yaml holds no run config")):
+    (run / "config.yaml").write_text(text)
+    assert main([str(run), "--out", str(tmp_path / "x.gif")]) == 2
+    assert expected in capsys.readouterr().err
+  (run / "config.yaml").write_text("env: {name: consensus, num_robots: 4}\npolicy: {name: mlp}\nalgo: {name: ppo}\n")
+  assert main([str(run), "--out", str(tmp_path / "x.gif"), "--env-set", "num_robots=8"]) == 2
+  assert "error: render: an mlp reads a flat observation of one size: this one was trained on consensus (" in (
+    capsys.readouterr().err)
+  assert main([str(run), "--out", str(run / "config.yaml" / "x.gif")]) == 2  # a folder that is a file
+  assert "is a file, not a directory" in capsys.readouterr().err
 
 
 def test_a_missing_gl_library_is_named_in_the_error(monkeypatch):

@@ -171,16 +171,31 @@ def test_locomotion_runs_the_chosen_experiments_in_order():
     settings("full", experiments=())
 
 
-def test_ppo_set_overrides_the_scale_and_seeds_win():
+def test_ppo_set_overrides_the_scale_but_not_the_seeds_or_steps():
+  from mjx_graphrl.errors import ConfigError
   from mjx_graphrl.studies import consensus, locomotion, transfer
 
   for module in (locomotion, transfer, consensus):
     full = module.settings("full")
     algo = full.algo if hasattr(full, "algo") else full.ppo
-    s = module.settings("full", seeds=3, ppo_set={"num_envs": 128, "eval_envs": 16, "num_seeds": 7})
+    s = module.settings("full", seeds=3, ppo_set={"num_envs": 128, "eval_envs": 16})
     got = s.algo if hasattr(s, "algo") else s.ppo
     assert (got.num_envs, got.eval_envs, got.num_seeds) == (128, 16, 3), module.__name__
     assert got.num_unrolls == algo.num_unrolls and got.total_timesteps == algo.total_timesteps
+    # The two settings with flags of their own: in --ppo-set they were overwritten without a word.
+    with pytest.raises(ConfigError, match="--ppo-set: set num_seeds with --seeds"):
+      module.settings("full", ppo_set={"num_seeds": 5})
+    with pytest.raises(ConfigError, match="--ppo-set: set total_timesteps with --timesteps"):
+      module.settings("full", ppo_set={"total_timesteps": 800})
+
+
+def test_an_out_that_is_a_file_is_refused_before_training(tmp_path, capsys):
+  from mjx_graphrl.studies.__main__ import main
+
+  a_file = tmp_path / "a_file"
+  a_file.write_text("")
+  assert main(["consensus", "--out", str(a_file)]) == 2
+  assert capsys.readouterr().err.strip() == f"error: --out: {a_file} is a file, not a directory"
 
 
 def test_consensus_target_is_judged_where_the_expert_reaches_consensus():

@@ -11,7 +11,14 @@ import argparse
 
 import jax
 
-from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.benchmarks.common import (
+  format_table,
+  machine_info,
+  positive_int,
+  time_steady,
+  writable_file,
+  write_jsonl,
+)
 from mjx_graphrl.envs import make_env
 
 
@@ -27,17 +34,20 @@ def make_call(env, steps: int):
 
 def main(argv: list[str]) -> int:
   parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks consensus", description=__doc__)
-  parser.add_argument("--sizes", type=int, nargs="+", default=[6, 100], help="swarm sizes N")
-  parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1024, 16384, 131072], help="envs B")
+  parser.add_argument("--sizes", type=positive_int, nargs="+", default=[6, 100], help="swarm sizes N")
+  parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[1024, 16384, 131072], help="envs B")
   parser.add_argument("--topologies", nargs="+", default=["complete", "disk"])
-  parser.add_argument("--steps-per-call", type=int, default=100)
-  parser.add_argument("--timed-calls", type=int, default=20)
-  parser.add_argument("--out", default=None, help="append JSON lines here")
+  parser.add_argument("--steps-per-call", type=positive_int, default=100)
+  parser.add_argument("--timed-calls", type=positive_int, default=20)
+  parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
+  # Every env first: a bad size or topology fails (one line) before anything is timed.
+  envs = {(t, n): make_env("consensus", num_robots=n, topology=t, episode_length=10**9)
+          for t in args.topologies for n in args.sizes}
   info, rows = machine_info(), []
   for topology in args.topologies:
     for n in args.sizes:
-      env = make_env("consensus", num_robots=n, topology=topology, episode_length=10**9)
+      env = envs[(topology, n)]
       call = make_call(env, args.steps_per_call)
       for b in args.batch_sizes:
         states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), b))

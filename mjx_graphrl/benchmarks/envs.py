@@ -16,7 +16,14 @@ import time
 
 import jax
 
-from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.benchmarks.common import (
+  format_table,
+  machine_info,
+  positive_int,
+  time_steady,
+  writable_file,
+  write_jsonl,
+)
 from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ConfigError
 
@@ -87,25 +94,25 @@ def main(argv: list[str]) -> int:
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="env names (ant = Brax's)")
   parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")
-  parser.add_argument("--steps-per-call", type=int, default=100, help="env steps per jitted call")
-  parser.add_argument("--window", type=int, default=10, help="calls per warm-up window")
+  parser.add_argument("--steps-per-call", type=positive_int, default=100, help="env steps per jitted call")
+  parser.add_argument("--window", type=positive_int, default=10, help="calls per warm-up window")
   # Lower it at big batches: one call of 65536 envs x 100 steps takes seconds, and 50 of them would
   # take most of a GPU slot.
-  parser.add_argument("--min-warmup-calls", type=int, default=50, help="warm-up calls before timing, at least")
-  parser.add_argument("--max-warmup-calls", type=int, default=400)
-  parser.add_argument("--timed-calls", type=int, default=20)
+  parser.add_argument("--min-warmup-calls", type=positive_int, default=50, help="warm-up calls before timing, at least")
+  parser.add_argument("--max-warmup-calls", type=positive_int, default=400)
+  parser.add_argument("--timed-calls", type=positive_int, default=20)
   parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="config of our creatures (not ant), e.g. jacobian=sparse ls_iterations=2")
-  parser.add_argument("--out", default=None, help="append JSON lines here")
+  parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   if not 1 <= args.min_warmup_calls <= args.max_warmup_calls:
     parser.error(f"--min-warmup-calls must be in 1..--max-warmup-calls ({args.max_warmup_calls}), "
                  f"got {args.min_warmup_calls}")
   names = split_list(args.envs)
   try:
-    sizes = [int(b) for b in split_list(args.batch_sizes)]
-  except ValueError:
-    parser.error(f"--batch-sizes takes whole numbers of envs, got {' '.join(args.batch_sizes)}")
+    sizes = [positive_int(b) for b in split_list(args.batch_sizes)]
+  except argparse.ArgumentTypeError:
+    parser.error(f"--batch-sizes takes whole numbers of envs >= 1, got {' '.join(args.batch_sizes)}")
   try:  # bad names or values fail here, before anything compiles
     overrides = parse_assignments(args.set, "--set")
     envs = {name: make_bench_env(name, overrides) for name in names}

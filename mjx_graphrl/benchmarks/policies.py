@@ -19,7 +19,15 @@ import jax.numpy as jnp
 import jraph
 import numpy as np
 
-from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.benchmarks.common import (
+  format_table,
+  machine_info,
+  positive_int,
+  time_steady,
+  writable_file,
+  write_jsonl,
+)
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 
@@ -45,7 +53,8 @@ def centipede(num_legs: int, joints_per_leg: int = 2) -> GraphEnv:
   Nodes: torso 0..T-1, then leg l of torso t, joint j at T + (2t + l) * joints_per_leg + j.
   """
   if num_legs < 2 or num_legs % 2 or joints_per_leg < 1:
-    raise ValueError(f"centipede: need an even num_legs >= 2 and joints_per_leg >= 1, got {num_legs}, {joints_per_leg}")
+    raise ConfigError(f"centipede: need an even num_legs >= 2 and joints_per_leg >= 1, got {num_legs}, "
+                      f"{joints_per_leg}")
   torso = num_legs // 2
   edges = [(t, t + 1) for t in range(torso - 1)]
   for t, side in itertools.product(range(torso), range(2)):
@@ -89,24 +98,28 @@ def make_step(policy, mode: str):
 def parse_args(argv):
   p = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks policies", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument("--batch-sizes", type=int, nargs="+", default=[4096, 16384, 65536], help="envs per call")
+  p.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[4096, 16384, 65536], help="envs per call")
   p.add_argument("--policies", nargs="+", default=["gcn", "recgcn"], choices=["gcn", "recgcn"])
   p.add_argument("--backends", nargs="+", default=["dense", "segment"], choices=["dense", "segment"])
   p.add_argument("--precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
                  help="policy matmul precisions (policy.precision)")
   p.add_argument("--modes", nargs="+", default=["forward", "train"], choices=["forward", "train"],
                  help="train = forward + backward + SGD step")
-  p.add_argument("--legs", type=int, default=18, help="legs of the centipede graph (even)")
+  p.add_argument("--legs", type=int, default=None, help="legs of the centipede graph (even; default 18)")
   p.add_argument("--env", default=None,
                  help="take graph, actuators and F from this registered creature env (e.g. legged18) instead")
-  p.add_argument("--features", type=int, default=17, help="node feature size F of the centipede (legged envs: 17)")
+  p.add_argument("--features", type=positive_int, default=None,
+                 help="node feature size F of the centipede (default 17, the legged envs')")
   p.add_argument("--hidden-size", type=int, default=64)
   p.add_argument("--k", type=int, default=6, help="recgcn's Chebyshev filter size K")
-  p.add_argument("--timed-calls", type=int, default=20)
-  p.add_argument("--max-warmup-calls", type=int, default=400)
+  p.add_argument("--timed-calls", type=positive_int, default=20)
+  p.add_argument("--max-warmup-calls", type=positive_int, default=400)
   p.add_argument("--seed", type=int, default=0)
-  p.add_argument("--out", default=None, help="append the JSON lines to this file")
-  return p.parse_args(argv)
+  p.add_argument("--out", type=writable_file, default=None, help="append the JSON lines to this file")
+  args = p.parse_args(argv)
+  if args.env and (args.legs is not None or args.features is not None):
+    p.error("--env takes its graph and F from the env: give --legs / --features only without --env")
+  return args
 
 
 def main(argv: list[str]) -> int:
@@ -115,18 +128,28 @@ def main(argv: list[str]) -> int:
     from mjx_graphrl.envs import make_env
 
     env = make_env(args.env)
+    if not hasattr(env, "graph") or not hasattr(env, "node_feature_size"):
+      raise ConfigError(f"policies: --env {args.env} has no static creature graph; give a creature (legged6, ...)")
     args.features = int(env.node_feature_size)
   else:
+    args.legs = 18 if args.legs is None else args.legs
+    args.features = 17 if args.features is None else args.features
     env = centipede(args.legs)
   graph_name = args.env or f"centipede{args.legs}"
+
+  def build(name, backend, precision):
+    overrides = {"backend": backend, "hidden_size": args.hidden_size, "precision": precision}
+    if name == "recgcn":
+      overrides["k"] = args.k
+    return make_policy(name, env, **overrides)
+
+  for name, precision, backend in itertools.product(args.policies, args.precisions, args.backends):
+    build(name, backend, precision)  # a bad --k or --hidden-size fails here, before anything is timed
   info = machine_info()
   rows = []
   for name, precision, backend, mode, batch in itertools.product(args.policies, args.precisions, args.backends,
                                                                  args.modes, args.batch_sizes):
-    overrides = {"backend": backend, "hidden_size": args.hidden_size, "precision": precision}
-    if name == "recgcn":
-      overrides["k"] = args.k
-    policy = make_policy(name, env, **overrides)
+    policy = build(name, backend, precision)
     k_params, k_nodes = jax.random.split(jax.random.PRNGKey(args.seed))
     nodes = jax.random.normal(k_nodes, (batch, env.num_nodes, args.features))
     params = policy.init(k_params, {"nodes": nodes[0]})

@@ -33,7 +33,14 @@ import jax.numpy as jnp
 
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.algos.ppo_run import compile_ahead
-from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.benchmarks.common import (
+  format_table,
+  machine_info,
+  positive_int,
+  time_steady,
+  writable_file,
+  write_jsonl,
+)
 from mjx_graphrl.config import build_config, parse_assignments
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
@@ -164,11 +171,11 @@ def main(argv: list[str]) -> int:
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
                       choices=["brax", "policies", "seeds", "breakdown"])
-  parser.add_argument("--ant-steps", type=int, default=30_000_000)
-  parser.add_argument("--legged-steps", type=int, default=10_000_000)
-  parser.add_argument("--num-envs", type=int, default=4096)
-  parser.add_argument("--chunks", type=int, default=10)
-  parser.add_argument("--warmup-chunks", type=int, default=2)
+  parser.add_argument("--ant-steps", type=positive_int, default=30_000_000)
+  parser.add_argument("--legged-steps", type=positive_int, default=10_000_000)
+  parser.add_argument("--num-envs", type=positive_int, default=4096)
+  parser.add_argument("--chunks", type=positive_int, default=10, help="jitted chunks of each training run")
+  parser.add_argument("--warmup-chunks", type=int, default=2, help="chunks left out of the steady rate (< --chunks)")
   parser.add_argument("--policies", nargs="+", default=["mlp", "recgcn", "gcn"], choices=["mlp", "recgcn", "gcn"],
                       help="parts policies and breakdown: which legged18 runs, in this order (vs mlp needs mlp first)")
   parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
@@ -177,16 +184,15 @@ def main(argv: list[str]) -> int:
                       help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="legged18 PPO settings (parts policies and breakdown), e.g. num_minibatches=8")
-  parser.add_argument("--seed-counts", type=int, nargs="+", default=[1, 16])
-  parser.add_argument("--seed-envs", type=int, default=512, help="envs per seed in the seeds part")
-  parser.add_argument("--seed-updates", type=int, default=20,
+  parser.add_argument("--seed-counts", type=positive_int, nargs="+", default=[1, 16])
+  parser.add_argument("--seed-envs", type=positive_int, default=512, help="envs per seed in the seeds part")
+  parser.add_argument("--seed-updates", type=positive_int, default=20,
                       help="PPO updates per run in the seeds part (in 4 jitted chunks, the first one warm-up)")
-  parser.add_argument("--out", default=None, help="append JSON lines here")
+  parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   n_env = args.num_envs
-  for flag in ("seed_envs", "seed_updates"):
-    if getattr(args, flag) < 1:
-      parser.error(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
+  if not 0 <= args.warmup_chunks < args.chunks:
+    parser.error(f"--warmup-chunks must be in 0..--chunks - 1 ({args.chunks - 1}), got {args.warmup_chunks}")
   # The legged18 runs of parts policies and breakdown; the default order puts gcn last: on a short device
   # lease, the targets' pair (mlp, recgcn) comes first.
   runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
@@ -199,6 +205,9 @@ def main(argv: list[str]) -> int:
         raise ConfigError(f"--ppo-set: set {key} with {flag}")
     legged_policies = [make_policy(name, legged18, precision=p, **policy_set) for name, p in runs] if legged18 else []
     legged_cfg = legged_config(n_env, args.legged_steps, **ppo_set) if legged18 else None
+    if "breakdown" in args.parts and legged_cfg.update_epochs < 2:
+      raise ConfigError(f"--parts breakdown needs update_epochs >= 2 (it times E epochs against 1), got "
+                        f"{legged_cfg.update_epochs}")
     seed_cfgs = [PPOConfig(num_envs=args.seed_envs, num_seeds=seeds, unroll_length=5, num_unrolls=16,
                            num_minibatches=8, update_epochs=4,
                            total_timesteps=args.seed_envs * 80 * args.seed_updates)

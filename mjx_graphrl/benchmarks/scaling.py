@@ -29,7 +29,14 @@ import sys
 import time
 from pathlib import Path
 
-from mjx_graphrl.benchmarks.common import format_table, library_versions, write_jsonl
+from mjx_graphrl.benchmarks.common import (
+  format_table,
+  library_versions,
+  plot_file,
+  positive_int,
+  writable_file,
+  write_jsonl,
+)
 
 TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
 FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "run_dir", "resume", "env", "policy",
@@ -140,14 +147,14 @@ def main(argv: list[str]) -> int:
   p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
   p.add_argument("--env", default="legged18")
   p.add_argument("--policy", default="recgcn")
-  p.add_argument("--envs-per-device", type=int, default=4096)
-  p.add_argument("--timesteps", type=int, default=10_000_000, help="env steps of every run")
-  p.add_argument("--evals", type=int, default=8, help="evaluations of the 1-device run (d devices: evals / d)")
+  p.add_argument("--envs-per-device", type=positive_int, default=4096)
+  p.add_argument("--timesteps", type=positive_int, default=10_000_000, help="env steps of every run")
+  p.add_argument("--evals", type=positive_int, default=8, help="evaluations of the 1-device run (d devices: evals / d)")
   p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", help="more train.py overrides")
   p.add_argument("--cpu", action="store_true", help="force d CPU devices instead of using GPUs (a dry run)")
   p.add_argument("--run-root", default=None, help="run directories go here (default runs/scaling-<time>)")
-  p.add_argument("--out", default=None, help="append JSON lines here")
-  p.add_argument("--plot", default=None, help="return curves PNG (default <run-root>/scaling.png)")
+  p.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
+  p.add_argument("--plot", type=plot_file, default=None, help="return curves PNG (default <run-root>/scaling.png)")
   args = p.parse_args(argv)
   if not TRAIN_PY.is_file():
     p.error(f"needs train.py at {TRAIN_PY}: run it from a checkout of the repository")
@@ -159,8 +166,6 @@ def main(argv: list[str]) -> int:
   if args.evals // max(args.devices) < 2:
     p.error(f"--evals ({args.evals}) gives the {max(args.devices)}-device run fewer than 2 chunks; its steady rate "
             f"leaves out the first (compile) chunk: use --evals >= {2 * max(args.devices)}")
-  if args.envs_per_device < 1 or args.timesteps < 1:
-    p.error("--envs-per-device and --timesteps must be >= 1")
   fixed = [s for s in args.set if s.lstrip("+").partition("=")[0] in FIXED_KEYS]
   if fixed:
     p.error(f"--set cannot change what the benchmark sets itself: {' '.join(fixed)}")
@@ -169,6 +174,8 @@ def main(argv: list[str]) -> int:
     p.error(f"asked for {max(args.devices)} GPUs, nvidia-smi finds {len(gpus)}; --cpu dry-runs the benchmark "
             "on forced CPU devices")
   root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
+  if root.exists() and not root.is_dir():
+    p.error(f"--run-root {root} is a file, not a directory")
   root.mkdir(parents=True, exist_ok=True)
 
   info = {"device": gpus[0] if gpus else "cpu", "python": platform.python_version(), "versions": library_versions()}

@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 from mjx_graphrl.config import check
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ConfigError, check_output_path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -222,6 +222,8 @@ def main(argv: list[str]) -> int:
   try:
     spec = CreatureSpec(num_legs=args.legs, joints_per_leg=args.joints_per_leg,
                         torso_joints=args.torso_joints, torso_contacts=args.torso_contacts)
+    if args.out:
+      check_output_path(args.out, "--out")
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2

@@ -6,7 +6,7 @@
 
 Each writes figures (PNG), a markdown table `<name>.md` and the raw numbers `results.json` under
 `<out>/<name>/`; PPO runs keep their run directories (renderable with `python -m mjx_graphrl.render`)
-under `<out>/<name>/runs/`. `small` finishes in a minute or two on a CPU (too little to learn; it checks
+under `<out>/<name>/runs/`. `small` finishes in 1-3 minutes on a CPU (too little to learn; it checks
 the pipeline); `full` is the issue's budget (>= 5 seeds, 10M env steps), meant for a GPU.
 `--seeds`, `--timesteps` and `--ppo-set KEY=VALUE ...` change a scale's budget and PPO settings;
 `--experiments fig5_1,...` runs some of the locomotion figures.

@@ -8,7 +8,7 @@ import importlib
 import sys
 
 from mjx_graphrl.config import parse_assignments
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ConfigError, check_output_path
 from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 from mjx_graphrl.studies import SCALES, STUDIES
 
@@ -33,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
       raise ConfigError(f"unknown study '{args.name}'; valid choices: {', '.join(STUDIES)}")
     if args.scale not in SCALES:
       raise ConfigError(f"unknown scale '{args.scale}'; valid choices: {', '.join(SCALES)}")
+    check_output_path(args.out, "--out", directory=True)
     for name in ("seeds", "timesteps"):
       value = getattr(args, name)
       if value is not None and value < 1:

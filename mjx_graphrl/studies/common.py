@@ -110,8 +110,14 @@ class PPORun:
 
 def override_ppo(algo, seeds: int | None = None, timesteps: int | None = None, ppo_set: dict | None = None):
   """`algo` (a PPOConfig) with a study's overrides: --ppo-set KEY=VALUE, then --seeds and --timesteps.
-  Unknown keys and invalid values are one-line ConfigErrors (PPOConfig checks itself)."""
+  Unknown keys and invalid values are one-line ConfigErrors (PPOConfig checks itself); the two keys
+  that have flags of their own are refused in --ppo-set (the flags and the scale's seeds would win)."""
   from mjx_graphrl.config import build_config
+  from mjx_graphrl.errors import ConfigError
+
+  for key, flag in (("num_seeds", "--seeds"), ("total_timesteps", "--timesteps")):
+    if key in (ppo_set or {}):
+      raise ConfigError(f"--ppo-set: set {key} with {flag}")
 
   changes = {**(ppo_set or {}), **{k: v for k, v in (("num_seeds", seeds), ("total_timesteps", timesteps))
                                    if v is not None}}

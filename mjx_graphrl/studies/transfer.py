@@ -97,8 +97,9 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   policy_over = {name: dict(kv) for name, kv in s.policy_overrides}
   creatures = list(dict.fromkeys(c for pair in s.transfers for c in pair))
   pairs = [(c, p) for p in s.policies for c in creatures]
-  print(f"transfer ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds, then "
-        f"{len(s.transfers) * len(s.policies)} zero-shot evaluations", flush=True)
+  evals = len(s.transfers) * len(s.policies)
+  print(f"transfer ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds, then {evals} zero-shot "
+        f"evaluation{'s' if evals != 1 else ''}", flush=True)
   runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed)
 
   results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
