@@ -229,6 +229,7 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   ("ppo", ["--chunks", "4", "--warmup-chunks", "4"], "--warmup-chunks must be in 0..--chunks - 1 (3), got 4"),
   ("ppo", ["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "update_epochs=1"],
    "error: --parts breakdown needs update_epochs >= 2"),
+  ("ppo", ["--parts", "seeds", "--ppo-set", "update_epochs=1"], "--parts seeds has none"),  # would be ignored
   ("scaling", ["--cpu", "--plot", "curves.txt"], "curves.txt: give a figure file ending in .png, .pdf"),
   ("scaling", ["--cpu", "--plot", "<file>/curves.png"], "is a file, not a directory"),
   ("scaling", ["--cpu", "--run-root", "<file>"], "--run-root"),

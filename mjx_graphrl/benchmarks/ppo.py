@@ -75,6 +75,7 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
       print(f"  chunk {i + 1}/{n}: {times[-1]:.2f} s (at {time.perf_counter() - t0:.1f} s)", file=sys.stderr,
             flush=True)
     train_wall = time.perf_counter() - t0
+    print(f"  final evaluation ({config.eval_envs} episodes per seed)", file=sys.stderr, flush=True)
     ev = jax.device_get(eval_exe.result()(state, keys))
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
@@ -212,6 +213,9 @@ def main(argv: list[str]) -> int:
                            num_minibatches=8, update_epochs=4,
                            total_timesteps=args.seed_envs * 80 * args.seed_updates)
                  for seeds in args.seed_counts] if "seeds" in args.parts else []
+    if not {"policies", "breakdown"} & set(args.parts) and (args.policy_set or args.ppo_set):
+      raise ConfigError("--policy-set and --ppo-set set the legged18 runs of parts policies and breakdown; "
+                        f"--parts {' '.join(args.parts)} has none")
   except ConfigError as e:
     parser.error(str(e))
   info, rows = machine_info(), []
@@ -262,6 +266,7 @@ def main(argv: list[str]) -> int:
     env = make_env("legged6")
     single = None
     for cfg in seed_cfgs:
+      print(f"legged6 gcn, {cfg.num_seeds} seed(s) x {cfg.num_envs} envs:", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, make_policy("gcn", env), 4, 1)
       single = single or r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_seeds", "num_seeds": cfg.num_seeds, "envs_per_seed": args.seed_envs,
