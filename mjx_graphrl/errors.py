@@ -8,7 +8,9 @@ class ConfigError(ValueError):
 def check_output_path(path, what: str, directory: bool = False) -> None:
   """Raise ConfigError unless `path` can be written as a file (or, with directory=True, made a
   directory): a file must not be an existing directory, a directory not an existing file, and no folder
-  above it an existing file. Checked before the work whose result it holds, not after."""
+  above it an existing file, and the nearest existing folder writable. Checked before the work whose
+  result it holds, not after."""
+  import os
   from pathlib import Path
 
   path = Path(path).expanduser()
@@ -20,4 +22,6 @@ def check_output_path(path, what: str, directory: bool = False) -> None:
     if parent.exists():
       if not parent.is_dir():
         raise ConfigError(f"{what}: cannot write {path}: {parent} is a file, not a directory")
+      if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what}: cannot write {path}: {parent} is not writable")
       return

@@ -132,7 +132,7 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   if policy_name == "mlp" and env.observation_size != train_env.observation_size:  # graph policies fit any size
     raise ConfigError(f"render: an mlp reads a flat observation of one size: this one was trained on "
                       f"{env_label(env_name, env_cfg)} ({train_env.observation_size}), {label} has "
-                      f"{env.observation_size}; only graph policies (gcn, recgcn) run on another size")
+                      f"{env.observation_size}; only graph policies (gcn, recgcn, consensus) run on another size")
   path = checkpoint.latest(Path(run_dir) / "checkpoints")
   if path is None:
     raise ConfigError(f"render: no checkpoint under {Path(run_dir) / 'checkpoints'}")

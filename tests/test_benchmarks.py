@@ -230,9 +230,9 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   ("ppo", ["--parts", "breakdown", "--policies", "mlp", "--ppo-set", "update_epochs=1"],
    "error: --parts breakdown needs update_epochs >= 2"),
   ("ppo", ["--parts", "seeds", "--ppo-set", "update_epochs=1"], "--parts seeds has none"),  # would be ignored
-  ("scaling", ["--cpu", "--plot", "curves.txt"], "curves.txt: give a figure file ending in .png, .pdf"),
+  ("scaling", ["--cpu", "--plot", "curves.txt"], "curves.txt: matplotlib writes no '.txt' figures; give one of "),
   ("scaling", ["--cpu", "--plot", "<file>/curves.png"], "is a file, not a directory"),
-  ("scaling", ["--cpu", "--run-root", "<file>"], "--run-root"),
+  ("scaling", ["--cpu", "--run-root", "<file>"], "is a file, not a directory"),
 ])
 def test_benchmarks_refuse_bad_input_before_measuring_anything(bench, args, message, tmp_path, capsys):
   """A bad number, name or output path is one error (exit 2) before anything is timed: not a

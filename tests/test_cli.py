@@ -147,3 +147,28 @@ def test_the_override_check_leaves_sweeps_and_hydra_flags_to_hydra():
   with pytest.raises(SystemExit) as e:
     train_py.check_overrides(["seed=1,2"])  # without a sweep mode this is Hydra's error, as one line
   assert e.value.code == 2
+
+
+def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_path, monkeypatch):
+  """`algo=ppo_thesis` and `algo.mode=bc` runs get their own default names (not `ppo` / `imitation`);
+  in process, with the trainers replaced: the name is all this checks (the CLI tests train for real)."""
+  import importlib.util
+  from pathlib import Path
+
+  from hydra import compose, initialize_config_dir
+  from omegaconf import OmegaConf
+
+  from mjx_graphrl.algos import imitation_run, ppo_run
+
+  spec = importlib.util.spec_from_file_location("train_cli", ROOT / "train.py")
+  train_py = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(train_py)
+  names = []
+  monkeypatch.setattr(ppo_run, "run_ppo", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
+  monkeypatch.setattr(imitation_run, "run_imitation", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
+  monkeypatch.chdir(tmp_path)
+  for overrides, preset in ((["algo=ppo_thesis", "policy=gcn"], "ppo_thesis"), (["algo.mode=bc"], "imitation")):
+    with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
+      cfg = compose("config", overrides=overrides)
+    train_py.launch(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_yaml(cfg), preset)
+  assert [re.sub(r"-\d{8}-\d{6}$", "", n) for n in names] == ["consensus-gcn-ppo_thesis", "consensus-consensus-bc"]

@@ -45,7 +45,9 @@ def test_cli_writes_the_generator_output(tmp_path):
   bad = subprocess.run(cmd[:4] + ["7"], check=False, cwd=ROOT, capture_output=True, text=True)
   assert bad.returncode == 2 and "even integer >= 4" in bad.stderr
   from mjx_graphrl.envs.creatures import main  # an --out that is a folder: one line, nothing written
+  before = sorted(tmp_path.iterdir())
   assert main(["--out", str(tmp_path)]) == 2
+  assert sorted(tmp_path.iterdir()) == before
 
 
 def test_loads_in_c_and_mjx(creature):

@@ -182,7 +182,7 @@ def test_ppo_set_overrides_the_scale_but_not_the_seeds_or_steps():
     got = s.algo if hasattr(s, "algo") else s.ppo
     assert (got.num_envs, got.eval_envs, got.num_seeds) == (128, 16, 3), module.__name__
     assert got.num_unrolls == algo.num_unrolls and got.total_timesteps == algo.total_timesteps
-    # The two settings with flags of their own: in --ppo-set they were overwritten without a word.
+    # The two settings with flags of their own go there only (a flag given too used to win silently).
     with pytest.raises(ConfigError, match="--ppo-set: set num_seeds with --seeds"):
       module.settings("full", ppo_set={"num_seeds": 5})
     with pytest.raises(ConfigError, match="--ppo-set: set total_timesteps with --timesteps"):

@@ -37,14 +37,16 @@ def writable_file(text: str) -> str:
   return text
 
 
-PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
-
-
 def plot_file(text: str) -> str:
-  """argparse type: a writable figure path whose suffix matplotlib writes."""
+  """argparse type: a writable figure path in a format matplotlib writes (no suffix: PNG)."""
+  from matplotlib.figure import Figure
+
   text = writable_file(text)
-  if Path(text).suffix.lower() not in PLOT_SUFFIXES:
-    raise argparse.ArgumentTypeError(f"{text}: give a figure file ending in {', '.join(PLOT_SUFFIXES)}")
+  suffix = Path(text).suffix.lower().lstrip(".")
+  formats = Figure().canvas.get_supported_filetypes()
+  if suffix and suffix not in formats:
+    raise argparse.ArgumentTypeError(f"{text}: matplotlib writes no '.{suffix}' figures; give one of "
+                                     f"{', '.join('.' + f for f in sorted(formats))}")
   return text
 
 

@@ -192,7 +192,7 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   n_env = args.num_envs
-  if not 0 <= args.warmup_chunks < args.chunks:
+  if {"brax", "policies"} & set(args.parts) and not 0 <= args.warmup_chunks < args.chunks:  # (seeds: 4 and 1)
     parser.error(f"--warmup-chunks must be in 0..--chunks - 1 ({args.chunks - 1}), got {args.warmup_chunks}")
   # The legged18 runs of parts policies and breakdown; the default order puts gcn last: on a short device
   # lease, the targets' pair (mlp, recgcn) comes first.

@@ -126,6 +126,7 @@ def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
   ax.grid(True, alpha=0.3)
   ax.legend()
   fig.tight_layout()
+  Path(path).parent.mkdir(parents=True, exist_ok=True)
   fig.savefig(path, dpi=110)
   plt.close(fig)
 

@@ -110,8 +110,9 @@ class PPORun:
 
 def override_ppo(algo, seeds: int | None = None, timesteps: int | None = None, ppo_set: dict | None = None):
   """`algo` (a PPOConfig) with a study's overrides: --ppo-set KEY=VALUE, then --seeds and --timesteps.
-  Unknown keys and invalid values are one-line ConfigErrors (PPOConfig checks itself); the two keys
-  that have flags of their own are refused in --ppo-set (the flags and the scale's seeds would win)."""
+  Unknown keys and invalid values are one-line ConfigErrors (PPOConfig checks itself). The two keys
+  with flags of their own are refused in --ppo-set: where both were given (and always for the consensus
+  study's seeds, which apply to imitation too) the flag won without a word."""
   from mjx_graphrl.config import build_config
   from mjx_graphrl.errors import ConfigError
 

@@ -5,9 +5,11 @@ and random graphs; the study's full-scale PPO settings, one seed, --timesteps st
 on complete graphs of N robots, the one-step contraction of the disagreement near consensus:
 rho = spread after one env step / spread before, from a small perturbation (so that the observation
 normalizer does not clip), for the learned mean action and for the expert. |rho| > 1 is unstable.
-The expert u = gain * sum_j (p_j - p_i) contracts by |1 - gain * dt * N| on a complete graph.
+The expert u = gain * sum_j (p_j - p_i) contracts by |1 - gain * dt * N| on a complete graph: a gain
+of 1 / (dt N) is dead-beat (rho = 0), 2 / (dt N) the stability limit (rho = 1). A finished run of the
+same settings under --out is reused.
 
-  python docs/results/consensus_ppo_gain/ppo_gain.py --timesteps 3000000 --out /tmp/ppo_gain
+  python docs/results/consensus_ppo_gain/ppo_gain.py --timesteps 10000000 --out /tmp/ppo_gain
 """
 
 import argparse
@@ -19,8 +21,8 @@ import jax
 import jax.numpy as jnp
 
 from mjx_graphrl.algos import normalization as norm
-from mjx_graphrl.algos.ppo_run import run_ppo
 from mjx_graphrl.render import load_run
+from mjx_graphrl.studies import common
 from mjx_graphrl.studies import consensus as study
 
 
@@ -58,18 +60,15 @@ def main():
   parser.add_argument("--out", type=Path, default=Path("/tmp/ppo_gain"))
   parser.add_argument("--eps", type=float, default=1e-3)
   args = parser.parse_args()
-  run_dir = args.out / "run"
-  if not (run_dir / "checkpoints").is_dir():
-    algo = dataclasses.replace(study.settings("full").ppo, num_seeds=1, total_timesteps=args.timesteps, num_evals=5)
-    run_ppo(run_dir, 0, "consensus", study.TRAIN_ENV, study.POLICY, {}, algo, tensorboard=False)
-    (run_dir / "config.yaml").write_text(json.dumps({  # what load_run reads (YAML is a superset of JSON)
-      "env": {"name": "consensus", **study.TRAIN_ENV}, "policy": {"name": study.POLICY},
-      "algo": {"name": "ppo", **dataclasses.asdict(algo)}, "seed": 0}, default=list))
+  algo = dataclasses.replace(study.settings("full").ppo, num_seeds=1, total_timesteps=args.timesteps, num_evals=5)
+  # The studies' trainer: it reuses a finished run of the same config under --out, else trains anew.
+  run_dir = common.train_ppo(args.out, "consensus", study.TRAIN_ENV, study.POLICY, {}, algo, seed=0).run_dir
   dt = load_run(run_dir).env.dt
   rows = []
   for n in (6, 10, 20, 50, 100):
     rho, rho_expert, gain = contraction(run_dir, n, args.eps)
-    rows.append({"N": n, "rho_ppo": rho, "rho_expert": rho_expert, "gain_ppo": gain, "stable_gain_below": 2 / (dt * n)})
+    rows.append({"N": n, "rho_ppo": rho, "rho_expert": rho_expert, "gain_ppo": gain,
+                 "deadbeat_gain": 1 / (dt * n), "stable_gain_below": 2 / (dt * n)})  # rho = 0 and rho = 1
     print(json.dumps(rows[-1]))
   (args.out / "gain.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
 
