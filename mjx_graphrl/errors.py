@@ -1,4 +1,7 @@
-"""The one error type for bad user input, raised before anything is traced or compiled."""
+"""Bad user input: the one error type, raised before anything is traced or compiled; the check of an
+output path; the command-line tools' argument parser, whose errors are one line too."""
+
+import argparse
 
 
 class ConfigError(ValueError):
@@ -25,3 +28,11 @@ def check_output_path(path, what: str, directory: bool = False) -> None:
       if not os.access(parent, os.W_OK | os.X_OK):
         raise ConfigError(f"{what}: cannot write {path}: {parent} is not writable")
       return
+
+
+class ArgumentParser(argparse.ArgumentParser):
+  """argparse for the command-line tools, whose errors are one line (exit 2) as every other refusal
+  of bad input here, instead of the usage block argparse prints above them."""
+
+  def error(self, message: str):
+    self.exit(2, f"error: {message} (see {self.prog} --help)\n")

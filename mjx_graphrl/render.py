@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_graphrl.config import build_config, check, parse_assignments
-from mjx_graphrl.errors import ConfigError, check_output_path
+from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 # The policy an env trains by default (configs/env/*.yaml), for --untrained without --policy.
@@ -449,7 +449,7 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
 # -- CLI -----------------------------------------------------------------------------------------------
 
 def main(argv: list[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__,
+  parser = ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("run_dir", nargs="?", help="a run directory (config.yaml + checkpoints/)")
   parser.add_argument("--out", required=True, help="video file: .mp4 or .gif")

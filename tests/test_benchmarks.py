@@ -247,4 +247,5 @@ def test_benchmarks_refuse_bad_input_before_measuring_anything(bench, args, mess
     code = e.code
   out = capsys.readouterr()
   assert code == 2 and message in out.err, out.err
+  assert out.err.startswith("error: ") and out.err.count("\n") == 1, out.err  # one line, no usage block
   assert "{" not in out.out and "Traceback" not in out.err  # no JSON row: nothing was measured

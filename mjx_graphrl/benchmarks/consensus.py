@@ -7,8 +7,6 @@ agent-steps/s = B * N * steps / seconds, at steady state after the GPU warm-up (
 
 from __future__ import annotations
 
-import argparse
-
 import jax
 
 from mjx_graphrl.benchmarks.common import (
@@ -20,6 +18,7 @@ from mjx_graphrl.benchmarks.common import (
   write_jsonl,
 )
 from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ArgumentParser
 
 
 def make_call(env, steps: int):
@@ -33,7 +32,7 @@ def make_call(env, steps: int):
 
 
 def main(argv: list[str]) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks consensus", description=__doc__)
+  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks consensus", description=__doc__)
   parser.add_argument("--sizes", type=positive_int, nargs="+", default=[6, 100], help="swarm sizes N")
   parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[1024, 16384, 131072], help="envs B")
   parser.add_argument("--topologies", nargs="+", default=["complete", "disk"])

@@ -25,7 +25,7 @@ from mjx_graphrl.benchmarks.common import (
   write_jsonl,
 )
 from mjx_graphrl.config import parse_assignments
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ArgumentParser, ConfigError
 
 DEFAULT_ENVS = ("legged6", "legged10", "legged18", "legged6_multijoint", "ant")
 
@@ -90,7 +90,7 @@ def split_list(values: list[str]) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__,
+  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="env names (ant = Brax's)")
   parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")

@@ -27,7 +27,7 @@ from mjx_graphrl.benchmarks.common import (
   writable_file,
   write_jsonl,
 )
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ArgumentParser, ConfigError
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 
@@ -96,7 +96,7 @@ def make_step(policy, mode: str):
 
 
 def parse_args(argv):
-  p = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks policies", description=__doc__,
+  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks policies", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[4096, 16384, 65536], help="envs per call")
   p.add_argument("--policies", nargs="+", default=["gcn", "recgcn"], choices=["gcn", "recgcn"])

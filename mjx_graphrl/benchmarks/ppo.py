@@ -43,7 +43,7 @@ from mjx_graphrl.benchmarks.common import (
 )
 from mjx_graphrl.config import build_config, parse_assignments
 from mjx_graphrl.envs import make_env
-from mjx_graphrl.errors import ConfigError
+from mjx_graphrl.errors import ArgumentParser, ConfigError
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,
@@ -168,7 +168,7 @@ def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> di
 
 
 def main(argv: list[str]) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
+  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
                       choices=["brax", "policies", "seeds", "breakdown"])

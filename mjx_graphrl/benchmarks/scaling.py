@@ -37,6 +37,7 @@ from mjx_graphrl.benchmarks.common import (
   writable_file,
   write_jsonl,
 )
+from mjx_graphrl.errors import ArgumentParser
 
 TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
 FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "run_dir", "resume", "env", "policy",
@@ -143,7 +144,7 @@ def gpu_names() -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-  p = argparse.ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__,
+  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
   p.add_argument("--env", default="legged18")

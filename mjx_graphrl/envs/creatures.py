@@ -20,13 +20,12 @@ CLI: `python -m mjx_graphrl.envs.creatures --legs 18 --joints-per-leg 2 --out as
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
 
 from mjx_graphrl.config import check
-from mjx_graphrl.errors import ConfigError, check_output_path
+from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,7 +211,7 @@ def model_name(spec: CreatureSpec) -> str:
 
 
 def main(argv: list[str]) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.envs.creatures", description=__doc__.split("\n")[0])
+  parser = ArgumentParser(prog="python -m mjx_graphrl.envs.creatures", description=__doc__.split("\n")[0])
   parser.add_argument("--legs", type=int, default=6, help="even number of legs >= 4")
   parser.add_argument("--joints-per-leg", type=int, default=2, help="hinges per leg (>= 1)")
   parser.add_argument("--torso-joints", action="store_true", help="passive yaw hinges between segments")

@@ -8,13 +8,13 @@ import importlib
 import sys
 
 from mjx_graphrl.config import parse_assignments
-from mjx_graphrl.errors import ConfigError, check_output_path
+from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 from mjx_graphrl.studies import SCALES, STUDIES
 
 
 def main(argv: list[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m mjx_graphrl.studies",
+  parser = ArgumentParser(prog="python -m mjx_graphrl.studies",
                                    description=importlib.import_module("mjx_graphrl.studies").__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
