@@ -169,7 +169,7 @@ def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> di
 
 def main(argv: list[str]) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
                       choices=["brax", "policies", "seeds", "breakdown"])
   parser.add_argument("--ant-steps", type=positive_int, default=30_000_000)

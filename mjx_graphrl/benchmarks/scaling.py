@@ -145,7 +145,7 @@ def gpu_names() -> list[str]:
 
 def main(argv: list[str]) -> int:
   p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
   p.add_argument("--env", default="legged18")
   p.add_argument("--policy", default="recgcn")

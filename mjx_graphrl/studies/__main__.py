@@ -15,8 +15,8 @@ from mjx_graphrl.studies import SCALES, STUDIES
 
 def main(argv: list[str] | None = None) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.studies",
-                                   description=importlib.import_module("mjx_graphrl.studies").__doc__,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+                          description=importlib.import_module("mjx_graphrl.studies").__doc__,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
   parser.add_argument("--scale", default="small", help="small (CPU, minutes) or full (GPU, the issue's budget)")
   parser.add_argument("--out", default="results", help="results directory; the study writes <out>/<name>/")
