@@ -1,5 +1,5 @@
 """Bad user input: the one error type, raised before anything is traced or compiled; the check of an
-output path; the command-line tools' argument parser, whose errors are one line too."""
+output path; the command-line tools' argument types and parser, whose errors are one line too."""
 
 import argparse
 
@@ -28,6 +28,27 @@ def check_output_path(path, what: str, directory: bool = False) -> None:
       if not os.access(parent, os.W_OK | os.X_OK):
         raise ConfigError(f"{what}: cannot write {path}: {parent} is not writable")
       return
+
+
+def positive_int(text: str) -> int:
+  """argparse type: a whole number >= 1 (batch sizes, steps, calls), refused with argparse's message."""
+  try:
+    value = int(text)
+  except ValueError:
+    raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+  if value < 1:
+    raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+  return value
+
+
+def writable_file(text: str) -> str:
+  """argparse type: a file path that can be written (--out, --plot), checked before hours of measuring
+  could end in a traceback."""
+  try:
+    check_output_path(text, "output")
+  except ConfigError as e:
+    raise argparse.ArgumentTypeError(str(e).removeprefix("output: ")) from None
+  return text
 
 
 class ArgumentParser(argparse.ArgumentParser):

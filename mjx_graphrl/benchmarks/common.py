@@ -13,28 +13,7 @@ from typing import Any
 
 import jax
 
-from mjx_graphrl.errors import ConfigError, check_output_path
-
-
-def positive_int(text: str) -> int:
-  """argparse type: a whole number >= 1 (batch sizes, steps, calls), refused with argparse's message."""
-  try:
-    value = int(text)
-  except ValueError:
-    raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-  if value < 1:
-    raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-  return value
-
-
-def writable_file(text: str) -> str:
-  """argparse type: a file path that can be written (--out, --plot), checked before hours of measuring
-  could end in a traceback."""
-  try:
-    check_output_path(text, "output")
-  except ConfigError as e:
-    raise argparse.ArgumentTypeError(str(e).removeprefix("output: ")) from None
-  return text
+from mjx_graphrl.errors import writable_file
 
 
 def plot_file(text: str) -> str:

@@ -9,16 +9,9 @@ from __future__ import annotations
 
 import jax
 
-from mjx_graphrl.benchmarks.common import (
-  format_table,
-  machine_info,
-  positive_int,
-  time_steady,
-  writable_file,
-  write_jsonl,
-)
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.envs import make_env
-from mjx_graphrl.errors import ArgumentParser
+from mjx_graphrl.errors import ArgumentParser, positive_int, writable_file
 
 
 def make_call(env, steps: int):

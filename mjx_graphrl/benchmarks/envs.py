@@ -16,16 +16,9 @@ import time
 
 import jax
 
-from mjx_graphrl.benchmarks.common import (
-  format_table,
-  machine_info,
-  positive_int,
-  time_steady,
-  writable_file,
-  write_jsonl,
-)
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.config import parse_assignments
-from mjx_graphrl.errors import ArgumentParser, ConfigError
+from mjx_graphrl.errors import ArgumentParser, ConfigError, positive_int, writable_file
 
 DEFAULT_ENVS = ("legged6", "legged10", "legged18", "legged6_multijoint", "ant")
 

@@ -19,15 +19,8 @@ import jax.numpy as jnp
 import jraph
 import numpy as np
 
-from mjx_graphrl.benchmarks.common import (
-  format_table,
-  machine_info,
-  positive_int,
-  time_steady,
-  writable_file,
-  write_jsonl,
-)
-from mjx_graphrl.errors import ArgumentParser, ConfigError
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.errors import ArgumentParser, ConfigError, positive_int, writable_file
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 

@@ -33,17 +33,10 @@ import jax.numpy as jnp
 
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.algos.ppo_run import compile_ahead
-from mjx_graphrl.benchmarks.common import (
-  format_table,
-  machine_info,
-  positive_int,
-  time_steady,
-  writable_file,
-  write_jsonl,
-)
+from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.config import build_config, parse_assignments
 from mjx_graphrl.envs import make_env
-from mjx_graphrl.errors import ArgumentParser, ConfigError
+from mjx_graphrl.errors import ArgumentParser, ConfigError, positive_int, writable_file
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,

@@ -29,15 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-from mjx_graphrl.benchmarks.common import (
-  format_table,
-  library_versions,
-  plot_file,
-  positive_int,
-  writable_file,
-  write_jsonl,
-)
-from mjx_graphrl.errors import ArgumentParser
+from mjx_graphrl.benchmarks.common import format_table, library_versions, plot_file, write_jsonl
+from mjx_graphrl.errors import ArgumentParser, positive_int, writable_file
 
 TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
 FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "run_dir", "resume", "env", "policy",
