@@ -98,7 +98,7 @@ def main(argv: list[str]) -> int:
                       help="config of our creatures (not ant), e.g. jacobian=sparse ls_iterations=2")
   parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
-  if not 1 <= args.min_warmup_calls <= args.max_warmup_calls:
+  if args.min_warmup_calls > args.max_warmup_calls:  # (both >= 1: positive_int)
     parser.error(f"--min-warmup-calls must be in 1..--max-warmup-calls ({args.max_warmup_calls}), "
                  f"got {args.min_warmup_calls}")
   names = split_list(args.envs)

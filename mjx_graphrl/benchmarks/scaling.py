@@ -155,7 +155,7 @@ def main(argv: list[str]) -> int:
     p.error(f"needs train.py at {TRAIN_PY}: run it from a checkout of the repository")
   if any(d < 1 for d in args.devices) or len(set(args.devices)) != len(args.devices):
     p.error(f"--devices takes distinct counts >= 1, got {args.devices}")
-  if args.evals < 1 or any(args.evals % d for d in args.devices):
+  if any(args.evals % d for d in args.devices):
     p.error(f"--evals ({args.evals}) must be a positive multiple of every device count {args.devices}, so "
             "that every run's chunks hold the same number of updates")
   if args.evals // max(args.devices) < 2:
