@@ -103,12 +103,34 @@ def test_bad_names_exit_2():
                         (["transfer", "--ppo-set", "num_envs"], "error: --ppo-set expects KEY=VALUE, got 'num_envs'"),
                         (["transfer", "--ppo-set", "num_env=8"],
                          "error: unknown ppo option(s) num_env; valid options: "),
+                        (["transfer", "--policies", "gcn,mlp"], "error: transfer: unknown or untransferable policy "
+                         "'mlp'; valid choices: gcn, recgcn (mlp is tied to one creature's size)"),
+                        (["transfer", "--transfers", "legged6:legged18,legged18"], "error: transfer: 'legged18' is "
+                         "not SOURCE:TARGET of two different creatures of legged6, legged10, legged18"),
+                        (["transfer", "--transfers", "legged6:legged6"], "error: transfer: 'legged6:legged6' is not"),
+                        (["locomotion", "--policies", "gcn"],
+                         "error: --policies applies to the transfer study only, not 'locomotion'"),
                         (["locomotion", "--scale", "full", "--ppo-set", "num_envs=3"],
                          "error: ppo: num_envs * num_unrolls = 48 sequences do not split into num_minibatches = 32")):
     result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,
                             timeout=120, cwd=ROOT, env=env, check=False)
     assert result.returncode == 2 and result.stderr.strip().startswith(message), result.stderr
     assert "\n" not in result.stderr.strip()  # one line, no traceback
+
+
+def test_transfer_policies_and_pairs_reach_the_study(monkeypatch, tmp_path):
+  """--policies / --transfers replace the scale's own and are passed on to the study's run."""
+  from mjx_graphrl.studies import __main__ as cli
+  from mjx_graphrl.studies import transfer
+  seen = {}
+  monkeypatch.setattr(transfer, "run", lambda out, scale, **kw: seen.update(kw))
+  assert cli.main(["transfer", "--out", str(tmp_path), "--policies", "recgcn", "--transfers",
+                   "legged10:legged18, legged6:legged10,legged10:legged18"]) == 0
+  assert seen["policies"] == ("recgcn",)
+  assert seen["transfers"] == (("legged10", "legged18"), ("legged6", "legged10"), ("legged10", "legged18"))
+  s = transfer.settings("small", policies=seen["policies"], transfers=seen["transfers"])
+  assert s.policies == ("recgcn",) and s.transfers == (("legged10", "legged18"), ("legged6", "legged10"))
+  assert transfer.settings("full").policies == ("gcn", "recgcn")  # untouched without them
 
 
 def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):

@@ -9,7 +9,8 @@ Each writes figures (PNG), a markdown table `<name>.md` and the raw numbers `res
 under `<out>/<name>/runs/`. `small` finishes in 1-3 minutes on a CPU (too little to learn; it checks
 the pipeline); `full` is the issue's budget (>= 5 seeds, 10M env steps), meant for a GPU.
 `--seeds`, `--timesteps` and `--ppo-set KEY=VALUE ...` change a scale's budget and PPO settings;
-`--experiments fig5_1,...` runs some of the locomotion figures.
+`--experiments fig5_1,...` runs some of the locomotion figures; `--policies gcn` and `--transfers
+legged6:legged18,...` some of the transfer study's policies and (source, target) pairs.
 """
 
 from __future__ import annotations

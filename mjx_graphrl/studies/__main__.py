@@ -1,5 +1,6 @@
 """`python -m mjx_graphrl.studies <name> [--scale small|full] [--out DIR] [--seeds S] [--timesteps T]
-[--ppo-set KEY=VALUE ...] [--experiments fig5_1,fig5_5]` (the last for locomotion only)."""
+[--ppo-set KEY=VALUE ...] [--experiments fig5_1,fig5_5]` (locomotion only) [--policies gcn]
+[--transfers legged6:legged18]` (transfer only)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,10 @@ from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 from mjx_graphrl.studies import SCALES, STUDIES
+
+
+def _names(text: str) -> tuple[str, ...]:
+  return tuple(e.strip() for e in text.split(",") if e.strip())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,6 +32,11 @@ def main(argv: list[str] | None = None) -> int:
                       help="override the scale's PPO settings, e.g. num_envs=128 eval_envs=16 num_evals=10")
   parser.add_argument("--experiments", default=None,
                       help="locomotion only: comma-separated figures to run (fig5_1,fig5_3,fig5_4,fig5_5,fig5_6)")
+  parser.add_argument("--policies", default=None,
+                      help="transfer only: comma-separated graph policies to compare (gcn,recgcn)")
+  parser.add_argument("--transfers", default=None,
+                      help="transfer only: comma-separated SOURCE:TARGET creatures "
+                           "(legged6:legged10,legged6:legged18,legged10:legged18)")
   args = parser.parse_args(argv)
   try:
     if args.name not in STUDIES:
@@ -42,7 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.experiments is not None:
       if args.name != "locomotion":
         raise ConfigError(f"--experiments applies to the locomotion study only, not '{args.name}'")
-      extra["experiments"] = tuple(e.strip() for e in args.experiments.split(",") if e.strip())
+      extra["experiments"] = _names(args.experiments)
+    for flag in ("policies", "transfers"):
+      if getattr(args, flag) is not None and args.name != "transfer":
+        raise ConfigError(f"--{flag} applies to the transfer study only, not '{args.name}'")
+    if args.policies is not None:
+      extra["policies"] = _names(args.policies)
+    if args.transfers is not None:
+      extra["transfers"] = tuple(tuple(p.split(":")) for p in _names(args.transfers))
     module = importlib.import_module(STUDIES[args.name])
     module.settings(args.scale, args.seeds, args.timesteps, **extra)  # bad settings fail here, before compiling
     module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed, **extra)

@@ -22,10 +22,13 @@ import numpy as np
 from mjx_graphrl import checkpoint
 from mjx_graphrl.algos.ppo import PPOConfig, PPOState, make_train
 from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import make_policy
 from mjx_graphrl.studies import common
 
 TARGET_RATIO = 0.5
+GRAPH_POLICIES = ("gcn", "recgcn")  # mlp's parameters are tied to one creature's size
+CREATURES = ("legged6", "legged10", "legged18")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,9 +45,11 @@ class TransferSettings:
   policy_overrides: tuple[tuple[str, tuple[tuple[str, object], ...]], ...] = ()
 
 
-def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
-             ppo_set: dict | None = None) -> TransferSettings:
-  """The scale's settings with the overrides (common.override_ppo)."""
+def settings(scale: str, seeds: int | None = None, timesteps: int | None = None, ppo_set: dict | None = None,
+             policies: tuple[str, ...] | None = None,
+             transfers: tuple[tuple[str, str], ...] | None = None) -> TransferSettings:
+  """The scale's settings with the overrides (common.override_ppo); `policies` (of GRAPH_POLICIES) and
+  `transfers` ((source, target) pairs of CREATURES) replace the scale's own."""
   if scale == "small":
     algo = PPOConfig(total_timesteps=80, num_envs=4, unroll_length=5, num_unrolls=2, num_minibatches=2,
                      update_epochs=2, num_seeds=2, num_evals=1, eval_envs=2)
@@ -54,6 +59,22 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
     algo = PPOConfig(total_timesteps=10_000_000, reward_scaling=10.0, num_seeds=5, num_evals=20)
     s = TransferSettings(("gcn", "recgcn"), (("legged6", "legged10"), ("legged6", "legged18"),
                                              ("legged10", "legged18")), algo)
+  if policies is not None:
+    bad = [p for p in policies if p not in GRAPH_POLICIES]
+    if bad:
+      raise ConfigError(f"transfer: unknown or untransferable policy '{bad[0]}'; valid choices: "
+                        f"{', '.join(GRAPH_POLICIES)} (mlp is tied to one creature's size)")
+    if not policies:
+      raise ConfigError(f"transfer: no policy named; valid choices: {', '.join(GRAPH_POLICIES)}")
+    s = dataclasses.replace(s, policies=tuple(dict.fromkeys(policies)))
+  if transfers is not None:
+    for pair in transfers:
+      if len(pair) != 2 or any(c not in CREATURES for c in pair) or pair[0] == pair[1]:
+        raise ConfigError(f"transfer: '{':'.join(pair)}' is not SOURCE:TARGET of two different creatures of "
+                          f"{', '.join(CREATURES)}")
+    if not transfers:
+      raise ConfigError("transfer: no SOURCE:TARGET pair named")
+    s = dataclasses.replace(s, transfers=tuple(dict.fromkeys(tuple(p) for p in transfers)))
   return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
 
@@ -87,10 +108,12 @@ def zero_shot_returns(params, obs_stats, target: str, env_overrides: dict, polic
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
-        ppo_set: dict | None = None) -> dict:
+        ppo_set: dict | None = None, policies: tuple[str, ...] | None = None,
+        transfers: tuple[tuple[str, str], ...] | None = None) -> dict:
   """Train every (creature, policy), evaluate each source's params on its targets, and write
-  transfer.md, results.json, transfer.png and curves.png under <out_dir>/transfer/."""
-  s = settings(scale, seeds, timesteps, ppo_set)
+  transfer.md, results.json, transfer.png and curves.png under <out_dir>/transfer/. `policies` and
+  `transfers` replace the scale's own (see `settings`)."""
+  s = settings(scale, seeds, timesteps, ppo_set, policies, transfers)
   out = Path(out_dir) / "transfer"
   out.mkdir(parents=True, exist_ok=True)
   env_over = dict(s.env_overrides)
