@@ -66,6 +66,12 @@ def test_transfer(tmp_path):
   for key in ("zero_shot_ci", "scratch_ci", "source_ci"):
     assert_ci_contains_mean(*t[key])
   assert t["ratio"] == pytest.approx(zero.mean() / scratch.mean())
+  lengths = np.array(t["zero_shot_length"])
+  assert lengths.shape == (2,) and ((1 <= lengths) & (lengths <= 20)).all()  # small scale: 20-step episodes
+  rows = [r for r in csv.DictReader((out / "runs" / "legged10-gcn" / "metrics.csv").open()) if r["eval_length"]]
+  assert t["scratch_length"] == pytest.approx(float(rows[-1]["eval_length"]))
+  assert t["above_healthy"]["zero_shot"] == pytest.approx(zero.mean() - t["healthy_reward"] * lengths.mean())
+  assert t["above_healthy"]["scratch"] == pytest.approx(scratch.mean() - t["healthy_reward"] * t["scratch_length"])
   assert "| gcn | legged6 | legged10 | " in (out / "transfer.md").read_text()
 
 

@@ -12,6 +12,7 @@ seed; the table gives means with 95% Student-t intervals and the zero-shot / scr
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 from pathlib import Path
 
@@ -94,17 +95,24 @@ def restore_params(run: common.PPORun, algo: PPOConfig):
 
 
 def zero_shot_returns(params, obs_stats, target: str, env_overrides: dict, policy_name: str,
-                      policy_overrides: dict, algo: PPOConfig, seed: int) -> np.ndarray:
-  """Deterministic evaluation [S] of per-seed params [S, ...] on `target`, with PPO's evaluate and the
-  evaluation keys run_ppo uses, so that it matches the from-scratch run's own final evaluation."""
+                      policy_overrides: dict, algo: PPOConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
+  """Deterministic evaluation of per-seed params [S, ...] on `target`, with PPO's evaluate and the
+  evaluation keys run_ppo uses, so that it matches the from-scratch run's own final evaluation.
+  Returns (mean return [S], mean episode length [S])."""
   env = make_env(target, **env_overrides)
   policy = make_policy(policy_name, env, **policy_overrides)
   evaluate = make_train(algo, env, policy).evaluate
   stats = {k: v for k, v in obs_stats.items() if k != "state"}  # [obs_dim] statistics are size-specific
   # evaluate reads only params and obs_stats of the state.
   state = PPOState(params, None, stats, None, None, None, None, None, None)
-  out = jax.jit(jax.vmap(evaluate))(state, _seed_keys(seed + 10_000, algo.num_seeds))
-  return np.asarray(jax.device_get(out["eval_return"]))
+  out = jax.device_get(jax.jit(jax.vmap(evaluate))(state, _seed_keys(seed + 10_000, algo.num_seeds)))
+  return np.asarray(out["eval_return"]), np.asarray(out["eval_length"])
+
+
+def final_eval_length(run_dir: Path) -> float:
+  """Mean episode length (over seeds) of a PPO run's last evaluation, from its metrics.csv."""
+  rows = [r for r in csv.DictReader((Path(run_dir) / "metrics.csv").open()) if r.get("eval_length")]
+  return float(rows[-1]["eval_length"])
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
@@ -132,18 +140,26 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   for policy in s.policies:
     for source, target in tqdm(s.transfers, desc=f"zero-shot {policy}"):
       params, stats = restore_params(runs[(source, policy)], s.algo)
-      zero = zero_shot_returns(params, stats, target, env_over, policy, policy_over.get(policy, {}), s.algo, seed)
+      zero, zero_len = zero_shot_returns(params, stats, target, env_over, policy, policy_over.get(policy, {}),
+                                         s.algo, seed)
       scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
+      scratch_len = final_eval_length(runs[(target, policy)].run_dir)
       on_source = curves[(source, policy)][1][-1]
       z, sc, src = common.mean_ci(zero), common.mean_ci(scratch), common.mean_ci(on_source)
       ratio = float(z[0] / sc[0]) if sc[0] != 0 else float("nan")
+      # A creature that only stays upright earns healthy_reward per step: what is left is walking.
+      bonus = make_env(target, **env_over).config.healthy_reward
+      above = (float(z[0] - bonus * zero_len.mean()), float(sc[0] - bonus * scratch_len))
       results["transfers"].append({
         "policy": policy, "source": source, "target": target, "zero_shot": zero, "scratch": scratch,
         "source_return": on_source, "zero_shot_ci": z, "scratch_ci": sc, "source_ci": src, "ratio": ratio,
-        "meets_target": bool(ratio >= TARGET_RATIO) if target == "legged18" else None})
+        "meets_target": bool(ratio >= TARGET_RATIO) if target == "legged18" else None,
+        "zero_shot_length": zero_len, "scratch_length": scratch_len, "healthy_reward": bonus,
+        "above_healthy": {"zero_shot": above[0], "scratch": above[1]}})
       mark = ("yes" if ratio >= TARGET_RATIO else "no") if target == "legged18" else ""
       rows.append([policy, source, target, common.format_ci(*src), common.format_ci(*z), common.format_ci(*sc),
-                   f"{ratio:.0%}" if np.isfinite(ratio) else "-", mark])
+                   f"{ratio:.0%}" if np.isfinite(ratio) else "-", mark,
+                   f"{zero_len.mean():.0f} / {scratch_len:.0f}", f"{above[0]:.3g} / {above[1]:.3g}"])
 
   # Bars: zero-shot vs scratch per transfer, with the intervals.
   fig, (ax,) = common.figure(1, size=(max(5.0, 1.6 * len(rows)), 3.6))
@@ -170,7 +186,13 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean. "
         f"Target: >= {TARGET_RATIO:.0%} of the from-scratch return on legged18."), "",
         common.markdown_table(["policy", "trained on", "tested on", "return on source", "zero-shot on target",
-                               "from scratch on target", "ratio", f">= {TARGET_RATIO:.0%} on legged18"], rows), "",
+                               "from scratch on target", "ratio", f">= {TARGET_RATIO:.0%} on legged18",
+                               "episode length zero-shot / scratch", "return above the healthy bonus zero-shot / "
+                               "scratch"], rows), "",
+        ("The last two columns tell standing from walking: a creature that only stays upright earns the healthy "
+         "bonus (`healthy_reward` per step, 1 by default) for every step it lasts, so a ratio near 100% can "
+         "mean both policies merely stand; the return above the bonus is what walking (forward progress less "
+         "the costs) earned, from the means over seeds."), "",
         "Figures: `transfer.png` (zero-shot vs from scratch), `curves.png` (training curves); runs under `runs/`."]
   if scale == "small":
     md += ["", "Small scale: far too little training for the numbers to mean anything; it checks the pipeline."]
