@@ -139,6 +139,15 @@ def test_transfer_policies_and_pairs_reach_the_study(monkeypatch, tmp_path):
   assert transfer.settings("full").policies == ("gcn", "recgcn")  # untouched without them
 
 
+def test_a_report_names_the_flags_that_changed_its_scale():
+  from mjx_graphrl.studies.common import overrides_note
+  assert overrides_note() == [] and overrides_note(policies=None, ppo_set={}) == []
+  (line, _) = overrides_note(3, 500000, {"num_envs": 128, "num_unrolls": 4}, policies=("gcn",),
+                             transfers=(("legged6", "legged18"), ("legged6", "legged10")))
+  assert line == ("Not the scale's own settings: run with `--seeds 3 --timesteps 500000 --ppo-set num_envs=128 "
+                  "num_unrolls=4 --policies gcn --transfers legged6:legged18,legged6:legged10`.")
+
+
 def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):
   """SIGINT while the imitation's jitted calls run: one line and exit 130, no traceback and no crash
   (exiting with a call in flight once ended in SIGSEGV)."""

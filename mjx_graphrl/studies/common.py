@@ -60,6 +60,20 @@ def _plain(value):
   return value
 
 
+def overrides_note(seeds=None, timesteps=None, ppo_set=None, **named) -> list[str]:
+  """Markdown lines naming the command-line flags that changed the scale's settings ([] if none), so
+  that a report of a smaller (or other) study never reads as the scale's own. `named`: other flags,
+  e.g. policies=("gcn",) or transfers=(("legged6", "legged18"),)."""
+  flags = [f"--seeds {seeds}"] if seeds is not None else []
+  flags += [f"--timesteps {timesteps}"] if timesteps is not None else []
+  flags += ["--ppo-set " + " ".join(f"{k}={v}" for k, v in ppo_set.items())] if ppo_set else []
+  for name, value in named.items():
+    if value is not None:
+      items = (":".join(v) if isinstance(v, tuple) else str(v) for v in value)
+      flags.append(f"--{name} {','.join(items)}")
+  return [f"Not the scale's own settings: run with `{' '.join(flags)}`.", ""] if flags else []
+
+
 def write_report(out: Path, name: str, md: list[str], results: dict) -> None:
   """A study's outputs: <out>/<name>.md from the markdown lines, <out>/results.json, and the
   markdown echoed to the terminal."""

@@ -211,6 +211,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   results["target_verdict"] = verdict
   _figures(out, grid, k, losses, results)
   md = [f"# Swarm consensus (seed 000), scale `{scale}`", "",
+        *common.overrides_note(seeds, timesteps, ppo_set),
         (f"Seed 000's consensus network trained on N = 6 ({', '.join(TRAIN_ENV['topology'])} graphs) by DAgger and "
         f"BC ({s.imitation.num_iterations} iterations of {s.imitation.num_envs} x {s.imitation.rollout_length} "
         f"steps) and by PPO ({s.ppo.num_updates * s.ppo.steps_per_update:,} env steps), {s.seeds} seeds each. "

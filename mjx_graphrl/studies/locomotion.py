@@ -132,6 +132,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     claim_rows.append([key, text, verdict])
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
   md = [f"# Locomotion (seed 001), scale `{scale}`", "",
+        *common.overrides_note(seeds, timesteps, ppo_set, experiments=experiments),
         (f"PPO, {budget}, {s.algo.num_envs} envs per seed. Final return: mean over seeds of the last "
         "deterministic evaluation, with its 95% Student-t interval."), "",
         common.markdown_table(["experiment", "creature", "policy", "seeds", "final return [95% CI]"], rows), "",

@@ -182,6 +182,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
 
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
   md = [f"# Zero-shot size transfer, scale `{scale}`", "",
+        *common.overrides_note(seeds, timesteps, ppo_set, policies=policies, transfers=transfers),
         (f"PPO, {budget}, for every run (sources and from-scratch targets alike). Returns: mean over seeds of "
         "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean. "
         f"Target: >= {TARGET_RATIO:.0%} of the from-scratch return on legged18."), "",
