@@ -13,6 +13,9 @@ from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 from mjx_graphrl.studies import SCALES, STUDIES
 
+# Flags that only one study reads (comma-separated lists; --transfers' items are SOURCE:TARGET).
+ONE_STUDY_FLAGS = {"experiments": "locomotion", "policies": "transfer", "transfers": "transfer"}
+
 
 def _names(text: str) -> tuple[str, ...]:
   return tuple(e.strip() for e in text.split(",") if e.strip())
@@ -49,17 +52,13 @@ def main(argv: list[str] | None = None) -> int:
       if value is not None and value < 1:
         raise ConfigError(f"--{name} must be >= 1, got {value}")
     extra = {"ppo_set": parse_assignments(args.ppo_set, "--ppo-set")} if args.ppo_set else {}
-    if args.experiments is not None:
-      if args.name != "locomotion":
-        raise ConfigError(f"--experiments applies to the locomotion study only, not '{args.name}'")
-      extra["experiments"] = _names(args.experiments)
-    for flag in ("policies", "transfers"):
-      if getattr(args, flag) is not None and args.name != "transfer":
-        raise ConfigError(f"--{flag} applies to the transfer study only, not '{args.name}'")
-    if args.policies is not None:
-      extra["policies"] = _names(args.policies)
-    if args.transfers is not None:
-      extra["transfers"] = tuple(tuple(p.split(":")) for p in _names(args.transfers))
+    for flag, study in ONE_STUDY_FLAGS.items():
+      if getattr(args, flag) is None:
+        continue
+      if args.name != study:
+        raise ConfigError(f"--{flag} applies to the {study} study only, not '{args.name}'")
+      names = _names(getattr(args, flag))
+      extra[flag] = tuple(tuple(n.split(":")) for n in names) if flag == "transfers" else names
     module = importlib.import_module(STUDIES[args.name])
     module.settings(args.scale, args.seeds, args.timesteps, **extra)  # bad settings fail here, before compiling
     module.run(args.out, args.scale, seeds=args.seeds, timesteps=args.timesteps, seed=args.seed, **extra)

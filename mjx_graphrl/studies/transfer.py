@@ -94,12 +94,11 @@ def restore_params(run: common.PPORun, algo: PPOConfig):
   return state.params, state.obs_stats
 
 
-def zero_shot_returns(params, obs_stats, target: str, env_overrides: dict, policy_name: str,
-                      policy_overrides: dict, algo: PPOConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
-  """Deterministic evaluation of per-seed params [S, ...] on `target`, with PPO's evaluate and the
-  evaluation keys run_ppo uses, so that it matches the from-scratch run's own final evaluation.
+def zero_shot_returns(params, obs_stats, env, policy_name: str, policy_overrides: dict, algo: PPOConfig,
+                      seed: int) -> tuple[np.ndarray, np.ndarray]:
+  """Deterministic evaluation of per-seed params [S, ...] on the target `env`, with PPO's evaluate and
+  the evaluation keys run_ppo uses, so that it matches the from-scratch run's own final evaluation.
   Returns (mean return [S], mean episode length [S])."""
-  env = make_env(target, **env_overrides)
   policy = make_policy(policy_name, env, **policy_overrides)
   evaluate = make_train(algo, env, policy).evaluate
   stats = {k: v for k, v in obs_stats.items() if k != "state"}  # [obs_dim] statistics are size-specific
@@ -140,15 +139,15 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   for policy in s.policies:
     for source, target in tqdm(s.transfers, desc=f"zero-shot {policy}"):
       params, stats = restore_params(runs[(source, policy)], s.algo)
-      zero, zero_len = zero_shot_returns(params, stats, target, env_over, policy, policy_over.get(policy, {}),
-                                         s.algo, seed)
+      target_env = make_env(target, **env_over)
+      zero, zero_len = zero_shot_returns(params, stats, target_env, policy, policy_over.get(policy, {}), s.algo, seed)
       scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
       scratch_len = final_eval_length(runs[(target, policy)].run_dir)
       on_source = curves[(source, policy)][1][-1]
       z, sc, src = common.mean_ci(zero), common.mean_ci(scratch), common.mean_ci(on_source)
       ratio = float(z[0] / sc[0]) if sc[0] != 0 else float("nan")
       # A creature that only stays upright earns healthy_reward per step: what is left is walking.
-      bonus = make_env(target, **env_over).config.healthy_reward
+      bonus = target_env.config.healthy_reward
       above = (float(z[0] - bonus * zero_len.mean()), float(sc[0] - bonus * scratch_len))
       results["transfers"].append({
         "policy": policy, "source": source, "target": target, "zero_shot": zero, "scratch": scratch,
