@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import FAST_COMPILE, LEGACY_FUSION, ROOT
 
 from mjx_graphrl.envs import ENVS, make_env
 from mjx_graphrl.envs.legged import NODE_FEATURES, REWARD_TERMS, ensure_brax_compat
@@ -93,10 +93,11 @@ np.savez({out!r}, qpos0=first.pipeline_state.qpos[0], qvel0=first.pipeline_state
 
 @pytest.mark.parametrize("name", COMPARED)
 def test_mjx_matches_c_mujoco(name, tmp_path):
-  # The MJX side runs in a process with XLA's default optimization: the tests' fast-compile flags
-  # (conftest) change float rounding enough to move a contact event within 20 steps.
+  # The MJX side runs in a process with XLA's default optimization: the tests' unoptimized code
+  # (conftest) changes float rounding enough to move a contact event within 20 steps. The older fusion
+  # code generation alone (faster to compile) keeps the trajectory within the tolerances.
   out = tmp_path / "mjx.npz"
-  env_vars = {**os.environ, "XLA_FLAGS": ""}  # set, so that conftest's default does not apply
+  env_vars = {**os.environ, "XLA_FLAGS": LEGACY_FUSION if LEGACY_FUSION in FAST_COMPILE else ""}
   code = MJX_TRAJECTORY.format(root=str(ROOT), name=name, out=str(out))
   result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env_vars,
                           check=False)
