@@ -3,6 +3,8 @@ name: gcn
 hidden_size: 64
 num_layers: 2
 activation: relu
+# dense [N, N] propagation or segment sums (jraph-style): dense ran 1.21x-1.58x faster on an H100
+# for 18-legged graphs at 4096-65536 envs (docs/benchmarks.md, session 9).
 backend: dense
 log_std_init: -0.5
 separate_critic: true

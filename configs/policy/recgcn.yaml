@@ -10,6 +10,8 @@ num_layers: 1
 encoder_size: 0
 head_sizes: [64]
 activation: tanh
+# dense [N, N] propagation or segment sums (jraph-style): dense ran 1.37x-1.94x faster on an H100
+# for 18-legged graphs at 4096-65536 envs (docs/benchmarks.md, session 18).
 backend: dense
 log_std_init: -0.5
 separate_critic: true
