@@ -136,10 +136,11 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
              "target_ratio": TARGET_RATIO, "transfers": []}
   rows = []
   from tqdm.auto import tqdm
+  target_envs = {t: make_env(t, **env_over) for t in dict.fromkeys(t for _, t in s.transfers)}  # one per target
   for policy in s.policies:
     for source, target in tqdm(s.transfers, desc=f"zero-shot {policy}"):
       params, stats = restore_params(runs[(source, policy)], s.algo)
-      target_env = make_env(target, **env_over)
+      target_env = target_envs[target]
       zero, zero_len = zero_shot_returns(params, stats, target_env, policy, policy_over.get(policy, {}), s.algo, seed)
       scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
       scratch_len = final_eval_length(runs[(target, policy)].run_dir)
