@@ -56,7 +56,10 @@ run_part() {
     bptt) python3 docs/benchmarks/bptt_memory.py 4096 --precision tf32 --rounds 3 --out $OUT/bptt.jsonl ;;
     render) egl_env; python3 -m mjx_graphrl.render ${RUN:-/tmp/scale/devices1} --out $OUT/walk.gif --steps 200 || python3 -m mjx_graphrl.render --untrained --env legged6 --policy recgcn --out $OUT/random.gif --steps 50 ;;
     study) # STUDY at full scale (SARGS: more flags), stopped by SIGINT after SS s (what was finished is
-        # kept), its results folder packed into one file (only a few files come back from $OUT).
+        # kept), its results folder packed into one file (only a few files come back from $OUT). A
+        # previous call's file, copied to .whl/study_$STUDY.tgz (carried), is unpacked first, so the
+        # study reuses the runs that call finished.
+        mkdir -p /tmp/studies; [ -f .whl/study_$STUDY.tgz ] && tar xzf .whl/study_$STUDY.tgz -C /tmp/studies
         timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
         tar czf $OUT/study_$STUDY.tgz -C /tmp/studies $STUDY; ls -la $OUT/study_$STUDY.tgz ;;
     *) echo "unknown part $1" ;;
