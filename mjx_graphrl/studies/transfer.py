@@ -138,8 +138,11 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   from tqdm.auto import tqdm
   target_envs = {t: make_env(t, **env_over) for t in dict.fromkeys(t for _, t in s.transfers)}  # one per target
   for policy in s.policies:
+    # One restore per source (legged6 feeds two targets at full scale).
+    sources = dict.fromkeys(src for src, _ in s.transfers)
+    restored = {src: restore_params(runs[(src, policy)], s.algo) for src in sources}
     for source, target in tqdm(s.transfers, desc=f"zero-shot {policy}"):
-      params, stats = restore_params(runs[(source, policy)], s.algo)
+      params, stats = restored[source]
       target_env = target_envs[target]
       zero, zero_len = zero_shot_returns(params, stats, target_env, policy, policy_over.get(policy, {}), s.algo, seed)
       scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
