@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from conftest import ROOT, cpu_subprocess_env
 
+from mjx_graphrl.studies.locomotion import claim_verdict
+
 
 def study(name, tmp_path, files, timeout=600):
   """Run a study at small scale through its CLI; check it wrote `files` (non-empty) and return its
@@ -47,11 +49,24 @@ def test_locomotion(tmp_path):
     assert_ci_contains_mean(r["final_mean"], r["final_low"], r["final_high"])
     env, policy = key.split("/")
     assert f"| fig5_3 | {env} | {policy} | 2 | {r['final_mean']:.3g} [" in table
+    assert 1 <= r["final_length"] <= 20  # small scale: 20-step episodes
+    assert r["above_healthy"] == pytest.approx(r["final_mean"] - r["final_length"])  # healthy_reward 1
     assert "name: " + policy in (out / "runs" / f"{env}-{policy}" / "config.yaml").read_text()  # renderable
   verdicts = {c["experiment"]: c["verdict"] for c in res["claims"]}
   assert set(verdicts) == {"fig5_1", "fig5_3", "fig5_4", "fig5_5"}
   assert verdicts["fig5_1"] == "experiment not run"
-  assert verdicts["fig5_3"] in ("holds", "does not hold", "not significant (intervals overlap)")
+  assert verdicts["fig5_3"] == claim_verdict(np.array(res["runs"]["legged6/mlp"]["returns"])[-1],
+                                             np.array(res["runs"]["legged6/recgcn"]["returns"])[-1])
+
+
+def test_claim_verdict():
+  a, b = np.array([10.0, 11.0, 12.0]), np.array([1.0, 2.0, 3.0])
+  assert claim_verdict(a, b) == "holds"
+  assert claim_verdict(b, a) == "does not hold (the reverse is significant)"
+  wide = np.array([0.0, 6.0, 12.0])  # mean 6, interval wider than the gap to b's mean 2
+  assert claim_verdict(wide, b) == "not significant (intervals overlap)"
+  assert claim_verdict(b, wide) == "does not hold (means in the other order; intervals overlap)"
+  assert claim_verdict(np.array([np.nan, 1.0]), b) == "no finite returns"
 
 
 def test_transfer(tmp_path):

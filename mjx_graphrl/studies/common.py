@@ -197,6 +197,12 @@ def eval_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
   return steps, returns
 
 
+def final_eval_length(run_dir: str | Path) -> float:
+  """Mean episode length (over seeds) of a PPO run's last evaluation, from its metrics.csv."""
+  rows = [r for r in csv.DictReader((Path(run_dir) / "metrics.csv").open()) if r.get("eval_length")]
+  return float(rows[-1]["eval_length"])
+
+
 def plot_return_curves(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
   """Mean return over seeds with its 95% t-interval as a band, one line per label.
   curves[label] = (env steps [E], returns [E, S])."""

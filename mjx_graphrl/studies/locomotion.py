@@ -5,7 +5,9 @@ Every (creature, policy) is one PPO run of all seeds at once (`algo.num_seeds`, 
 deterministic evaluations give return curves (mean over seeds, 95% Student-t band) and the final return
 with its interval. The table then says, for each of the seed's claims, whether it holds here: a claim
 "A beats B" holds where A's final mean is higher and the two intervals do not overlap, is "not
-significant" where the means order as claimed but the intervals overlap, and fails otherwise.
+significant" where the means order as claimed but the intervals overlap, and does not hold otherwise
+(the verdict says whether the reverse order is significant). Episode lengths and the return above the
+healthy bonus tell a creature that walks from one that only stands.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mjx_graphrl.algos.ppo import PPOConfig
+from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.studies import common
 
@@ -73,13 +76,22 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
   return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
 
-def _verdict(winner: np.ndarray, loser: np.ndarray) -> str:
-  (wm, wl, _), (lm, _, lh) = common.mean_ci(winner), common.mean_ci(loser)
+def _separated(above: np.ndarray, below: np.ndarray) -> bool:
+  """Whether `above`'s 95% interval lies wholly above `below`'s (per-seed values [S] each)."""
+  (_, low, _), (_, _, high) = common.mean_ci(above), common.mean_ci(below)
+  return bool(np.isfinite(low) and np.isfinite(high) and low > high)
+
+
+def claim_verdict(winner: np.ndarray, loser: np.ndarray) -> str:
+  """Whether "winner beats loser" holds on final returns per seed [S] each (see the module docstring)."""
+  wm, lm = float(np.mean(winner)), float(np.mean(loser))
   if not (np.isfinite(wm) and np.isfinite(lm)):
     return "no finite returns"
-  if wm <= lm:
-    return "does not hold"
-  return "holds" if np.isfinite(wl) and np.isfinite(lh) and wl > lh else "not significant (intervals overlap)"
+  if wm > lm:
+    return "holds" if _separated(winner, loser) else "not significant (intervals overlap)"
+  if _separated(loser, winner):
+    return "does not hold (the reverse is significant)"
+  return "does not hold (means in the other order; intervals overlap)"
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
@@ -99,10 +111,14 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
 
   results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
              "runs": {}, "experiments": {}, "claims": []}
+  # A creature that only stays upright earns healthy_reward per step: what is left is walking.
+  bonus = {env: make_env(env, **env_over).config.healthy_reward for env, _ in pairs}
   for (env, policy), (steps, returns) in curves.items():
     mean, low, high = common.mean_ci(returns[-1])
+    length = common.final_eval_length(runs[(env, policy)].run_dir)
     results["runs"][f"{env}/{policy}"] = {"env_steps": steps, "returns": returns, "final_mean": mean,
-                                          "final_low": low, "final_high": high,
+                                          "final_low": low, "final_high": high, "final_length": length,
+                                          "above_healthy": float(mean - bonus[env] * length),
                                           "run_dir": str(runs[(env, policy)].run_dir)}
   fig, axes = common.figure(len(s.experiments))
   rows = []
@@ -113,7 +129,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     for p in policies:
       r = results["runs"][f"{env}/{p}"]
       ci = common.format_ci(r["final_mean"], r["final_low"], r["final_high"])
-      rows.append([key, env, p, len(r["returns"][-1]), ci])
+      rows.append([key, env, p, len(r["returns"][-1]), ci, f"{r['final_length']:.0f}", f"{r['above_healthy']:.3g}"])
   common.save(fig, out / "locomotion.png")
   for key in s.experiments:  # one figure per experiment as well, as the seed's
     title, env, policies = EXPERIMENTS[key]
@@ -127,7 +143,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       verdict = "experiment not run"
     else:
       env = EXPERIMENTS[key][1]
-      verdict = _verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1])
+      verdict = claim_verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1])
     results["claims"].append({"experiment": key, "claim": text, "verdict": verdict})
     claim_rows.append([key, text, verdict])
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
@@ -135,7 +151,11 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         *common.overrides_note(seeds, timesteps, ppo_set, experiments=experiments),
         (f"PPO, {budget}, {s.algo.num_envs} envs per seed. Final return: mean over seeds of the last "
         "deterministic evaluation, with its 95% Student-t interval."), "",
-        common.markdown_table(["experiment", "creature", "policy", "seeds", "final return [95% CI]"], rows), "",
+        common.markdown_table(["experiment", "creature", "policy", "seeds", "final return [95% CI]",
+                               "episode length", "return above the healthy bonus"], rows), "",
+        ("The last two columns tell standing from walking: a creature that only stays upright earns the healthy "
+         "bonus (`healthy_reward` per step, 1 by default) for every step it lasts; the return above the bonus "
+         "(mean over seeds) is what forward progress less the costs earned."), "",
         "## The seed's claims", "",
         common.markdown_table(["experiment", "seed 001 says", "here"], claim_rows), "",
         "Figures: `locomotion.png` (all panels) and one `<experiment>.png` each; run directories under `runs/`."]

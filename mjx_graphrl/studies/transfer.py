@@ -12,7 +12,6 @@ seed; the table gives means with 95% Student-t intervals and the zero-shot / scr
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 from pathlib import Path
 
@@ -108,12 +107,6 @@ def zero_shot_returns(params, obs_stats, env, policy_name: str, policy_overrides
   return np.asarray(out["eval_return"]), np.asarray(out["eval_length"])
 
 
-def final_eval_length(run_dir: Path) -> float:
-  """Mean episode length (over seeds) of a PPO run's last evaluation, from its metrics.csv."""
-  rows = [r for r in csv.DictReader((Path(run_dir) / "metrics.csv").open()) if r.get("eval_length")]
-  return float(rows[-1]["eval_length"])
-
-
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
         ppo_set: dict | None = None, policies: tuple[str, ...] | None = None,
         transfers: tuple[tuple[str, str], ...] | None = None) -> dict:
@@ -146,7 +139,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       target_env = target_envs[target]
       zero, zero_len = zero_shot_returns(params, stats, target_env, policy, policy_over.get(policy, {}), s.algo, seed)
       scratch = curves[(target, policy)][1][-1]  # the target run's final evaluation, per seed
-      scratch_len = final_eval_length(runs[(target, policy)].run_dir)
+      scratch_len = common.final_eval_length(runs[(target, policy)].run_dir)
       on_source = curves[(source, policy)][1][-1]
       z, sc, src = common.mean_ci(zero), common.mean_ci(scratch), common.mean_ci(on_source)
       ratio = float(z[0] / sc[0]) if sc[0] != 0 else float("nan")
