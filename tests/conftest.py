@@ -1,6 +1,7 @@
 """Shared test setup: CPU only, fast XLA compilation, and the repo root on sys.path for train.py."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,11 @@ os.environ.setdefault("XLA_FLAGS", FAST_COMPILE)
 # No persistent compilation cache (train.py's default): each test compiles as a fresh run would;
 # test_cli checks the cache itself with an explicit compile_cache=<dir>.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", "")
+# A suite started in the background from a script (`pytest ... &`, nohup) inherits an ignored SIGINT, and
+# so would the CLIs that the Ctrl-C tests interrupt, which then ran on to exit 0: give them the default.
+# (A Python handler is reset to the default in an exec'd child; an ignored signal stays ignored.)
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+  signal.signal(signal.SIGINT, signal.default_int_handler)
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
