@@ -42,11 +42,13 @@ def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
   assert "name: recgcn" in (run_dir / "config.yaml").read_text()
 
 
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("logged", [2, 4])
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, logged):
   config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
   full = tmp_path / "full"
   run_ppo(full, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
-  # A run that stopped after its first chunk: checkpoint at update 2, two rows of metrics.
+  # A run that stopped after its first chunk: checkpoint at update 2, and two rows of metrics, or four
+  # where it was killed after logging its second chunk but before checkpointing it.
   part = tmp_path / "part"
   shutil.copytree(full, part)
   shutil.rmtree(part / "checkpoints" / "4")
@@ -54,7 +56,7 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path):
   with (part / "metrics.csv").open("w", newline="") as f:
     writer = csv.DictWriter(f, fieldnames=list(rows[0]))
     writer.writeheader()
-    writer.writerows(rows[:2])
+    writer.writerows(rows[:logged])
   run_ppo(part, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, resume=str(part), tensorboard=False)
   resumed = read_rows(part / "metrics.csv")
   assert [int(r["update"]) for r in resumed] == [1, 2, 3, 4]

@@ -5,6 +5,7 @@ process 0 alone writes metrics, TensorBoard and the progress bar."""
 
 from __future__ import annotations
 
+import csv as _csv
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -33,6 +34,17 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
   jitted chunk compiles at most twice."""
   size = math.ceil(num_updates / min(num_evals, num_updates))
   return [*range(size, num_updates, size), num_updates]
+
+
+def trim_rows(path: Path, last_update: int) -> None:
+  """Drop the rows of metrics.csv at `path` (if any) whose update is past `last_update`."""
+  if not path.is_file():
+    return
+  lines = path.read_text().splitlines(keepends=True)
+  update = next(_csv.reader(lines[:1]), ["update"]).index("update")
+  kept = [line for row, line in zip(_csv.reader(lines[1:]), lines[1:]) if int(row[update]) <= last_update]
+  if len(kept) < len(lines) - 1:
+    path.write_text("".join(lines[:1] + kept))
 
 
 def sharding_for(config: PPOConfig):
@@ -71,13 +83,15 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   main = multihost.is_main()
 
   ckpt_dir = run_dir / "checkpoints"
-  csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None) if main else None
   if resume:
     path = checkpoint.latest(Path(resume) / "checkpoints")
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
     state = multihost.to_global(checkpoint.restore(path, state))
   done_updates = int(multihost.to_host(state.update)[0])
+  if resume and main:  # rows a killed run logged after its last checkpoint are trained again: drop them
+    trim_rows(run_dir / "metrics.csv", done_updates)
+  csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None) if main else None
   if resume and done_updates >= config.num_updates:  # nothing left: say so, not a summary of no training
     if main:
       print(f"nothing to train: {resume} already ran {done_updates} of the {config.num_updates} updates "
