@@ -178,7 +178,7 @@ def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):
   assert proc.returncode == 130, err[-2000:]
   assert "Traceback" not in err
   assert err.strip().splitlines()[-1].startswith(
-    f"interrupted: the PPO runs that finished are kept under {tmp_path}/consensus/runs/"), err[-2000:]
+    f"interrupted: the PPO runs are kept under {tmp_path}/consensus/runs/"), err[-2000:]
 
 
 GC_CTRL_C = """
@@ -266,3 +266,42 @@ def test_consensus_target_is_judged_where_the_expert_reaches_consensus():
   assert target_verdict([cell("disk", 1.0, 1.6, 1.0)]).startswith("dagger: not met")
   assert target_verdict([cell("disk", 1.0, 1.0, 0.5)]).startswith("dagger: not met")
   assert target_verdict([cell("line", 0.0, float("nan"), 0.0)]).startswith("not evaluated")
+
+
+SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
+
+
+def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(tmp_path, capsys):
+  import shutil
+
+  from mjx_graphrl.algos.ppo import PPOConfig
+  from mjx_graphrl.studies.common import train_ppo
+
+  algo = PPOConfig(num_envs=8, unroll_length=5, num_unrolls=2, num_minibatches=4, update_epochs=2, eval_envs=4,
+                   total_timesteps=4 * 80, num_evals=2, num_seeds=2)
+
+  def train(runs_dir, **kw):
+    return train_ppo(runs_dir, "consensus", SWARM, "gcn", {"hidden_size": 8}, algo, 0, **kw)
+
+  full = train(tmp_path / "full").run_dir
+  rows = list(csv.DictReader((full / "metrics.csv").open()))
+  assert [int(r["update"]) for r in rows] == [1, 2, 3, 4]
+
+  # Stopped after its first chunk (checkpoint 2): resumed, and it ends as the uninterrupted run did.
+  shutil.copytree(tmp_path / "full", tmp_path / "part")
+  part = tmp_path / "part" / full.name
+  shutil.rmtree(part / "checkpoints" / "4")
+  (part / "metrics.csv").write_text("".join((full / "metrics.csv").read_text().splitlines(keepends=True)[:3]))
+  capsys.readouterr()
+  train(tmp_path / "part")
+  assert f"resuming {part} from update 2 of 4" in capsys.readouterr().out
+  resumed = list(csv.DictReader((part / "metrics.csv").open()))
+  assert [r["eval_return_seed1"] for r in resumed] == [r["eval_return_seed1"] for r in rows]
+  assert (part / "checkpoints" / "4").is_dir()
+
+  # Finished but copied without checkpoints: reused where only metrics are read, else trained again.
+  shutil.rmtree(full / "checkpoints")
+  train(tmp_path / "full", need_checkpoint=False)
+  assert f"reusing {full} (complete)" in capsys.readouterr().out and not (full / "checkpoints").exists()
+  train(tmp_path / "full")
+  assert "reusing" not in capsys.readouterr().out and (full / "checkpoints" / "4").is_dir()

@@ -66,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"error: {e}", file=sys.stderr)
     return 2
   except KeyboardInterrupt:  # Ctrl-C (or SIGINT from a time limit): a line, not a traceback
-    print(f"interrupted: the PPO runs that finished are kept under {args.out}/{args.name}/runs/ and the same "
-          "command reuses them (an unfinished run starts over)", file=sys.stderr)
+    print(f"interrupted: the PPO runs are kept under {args.out}/{args.name}/runs/ and the same command "
+          "reuses those that finished and resumes the others from their last checkpoint", file=sys.stderr)
     return 130
   return 0
 

@@ -147,11 +147,15 @@ def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dic
 
 
 def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo,
-              seed: int) -> PPORun:
+              seed: int, need_checkpoint: bool = True) -> PPORun:
   """Train `algo.num_seeds` seeds of (env, policy) in one vmapped `run_ppo`, into runs_dir/<env>-<policy>/.
 
-  A run directory that already holds the same config and its final checkpoint is reused, so that an
-  interrupted full-scale study continues where it stopped (a partial run starts over).
+  A run directory that already holds the same config is taken up where it stopped, so that an
+  interrupted study (Ctrl-C, or a time limit) continues rather than starts over: reused as it is when
+  its final checkpoint is there, resumed from its latest checkpoint when the run stopped part-way.
+  need_checkpoint=False (studies that read only metrics.csv) also reuses a run whose metrics reached
+  the last update but whose checkpoints were removed (results copied without them, to save space).
+  Any other run directory is trained again from scratch.
   """
   import shutil
 
@@ -162,28 +166,42 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   run_dir = Path(runs_dir) / f"{env}-{policy}"
   config = run_config(env, env_overrides, policy, policy_overrides, algo, seed)
   text = yaml.safe_dump(config, sort_keys=False)
-  done = checkpoint.latest(run_dir / "checkpoints")
-  if (run_dir / "config.yaml").is_file() and (run_dir / "config.yaml").read_text() == text and done is not None \
-      and int(done.name) == algo.num_updates:
+  same = (run_dir / "config.yaml").is_file() and (run_dir / "config.yaml").read_text() == text
+  latest = checkpoint.latest(run_dir / "checkpoints") if same else None
+  done = int(latest.name) if latest is not None else 0
+  if same and (done == algo.num_updates or (latest is None and not need_checkpoint
+                                            and logged_updates(run_dir) == algo.num_updates)):
     print(f"reusing {run_dir} (complete)", flush=True)
+    return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
+  if 0 < done < algo.num_updates:
+    print(f"resuming {run_dir} from update {done} of {algo.num_updates}", flush=True)
   else:
     shutil.rmtree(run_dir, ignore_errors=True)
     run_dir.mkdir(parents=True)
     (run_dir / "config.yaml").write_text(text)
-    result = run_ppo(run_dir, seed, env, env_overrides, policy, policy_overrides, algo, tensorboard=False)
-    if result["interrupted"]:  # Ctrl-C: stop the study too, rather than tabulate a half-trained run
-      raise KeyboardInterrupt
+  result = run_ppo(run_dir, seed, env, env_overrides, policy, policy_overrides, algo, tensorboard=False,
+                   resume=str(run_dir) if done else None)
+  if result["interrupted"]:  # Ctrl-C: stop the study too, rather than tabulate a half-trained run
+    raise KeyboardInterrupt
   return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
 
 
-def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: dict, algo, seed: int):
+def logged_updates(run_dir: Path) -> int:
+  """The last update with an evaluation in run_dir/metrics.csv (0 where there is none)."""
+  path = Path(run_dir) / "metrics.csv"
+  rows = list(csv.DictReader(path.open())) if path.is_file() else []
+  return max((int(r["update"]) for r in rows if r.get("eval_length") not in ("", None)), default=0)
+
+
+def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: dict, algo, seed: int,
+                need_checkpoint: bool = True):
   """`train_ppo` for each (env, policy) in `pairs`, with progress lines. Returns (runs, curves):
   {(env, policy): PPORun} and {(env, policy): eval_curve of that run}."""
   runs = {}
   for i, (env, policy) in enumerate(pairs):
     print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
     runs[(env, policy)] = train_ppo(runs_dir, env, env_overrides, policy, policy_overrides.get(policy, {}),
-                                    algo, seed)
+                                    algo, seed, need_checkpoint)
   return runs, {pair: eval_curve(r.run_dir) for pair, r in runs.items()}
 
 

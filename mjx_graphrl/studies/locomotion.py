@@ -107,7 +107,9 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   pairs = list(dict.fromkeys((EXPERIMENTS[e][1], p) for e in s.experiments for p in EXPERIMENTS[e][2]))
   print(f"locomotion ({scale}): {len(pairs)} PPO runs x {s.algo.num_seeds} seeds x "
         f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps", flush=True)
-  runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed)
+  # Only metrics.csv is read: runs copied back without their checkpoints are reused too.
+  runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed,
+                                    need_checkpoint=False)
 
   results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
              "runs": {}, "experiments": {}, "claims": []}
