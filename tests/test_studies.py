@@ -53,7 +53,7 @@ def test_locomotion(tmp_path):
     assert r["above_healthy"] == pytest.approx(r["final_mean"] - r["final_length"])  # healthy_reward 1
     assert "name: " + policy in (out / "runs" / f"{env}-{policy}" / "config.yaml").read_text()  # renderable
   verdicts = {c["experiment"]: c["verdict"] for c in res["claims"]}
-  assert set(verdicts) == {"fig5_1", "fig5_3", "fig5_4", "fig5_5"}
+  assert set(verdicts) == {"fig5_1", "fig5_3", "fig5_4", "fig5_5", "fig5_6"}
   assert verdicts["fig5_1"] == "experiment not run"
   assert verdicts["fig5_3"] == claim_verdict(np.array(res["runs"]["legged6/mlp"]["returns"])[-1],
                                              np.array(res["runs"]["legged6/recgcn"]["returns"])[-1])

@@ -36,6 +36,9 @@ CLAIMS = (
   ("fig5_3", "mlp", "recgcn", "the FNN beats RecGCN at 6 legs"),
   ("fig5_4", "mlp", "recgcn", "the FNN beats RecGCN at 10 legs"),
   ("fig5_5", "recgcn", "mlp", "at 18 legs the FNN declines while RecGCN holds (RecGCN >= FNN)"),
+  # Its discussion (chapter VI): "the FNN has effectively leveraged the capabilities of RecGCN", read as
+  # "matched or beat it".
+  ("fig5_6", "mlp", "recgcn", "on the multi-joint creature the FNN does as well as RecGCN (FNN >= RecGCN)"),
 )
 
 
