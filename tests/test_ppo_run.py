@@ -42,13 +42,14 @@ def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
   assert "name: recgcn" in (run_dir / "config.yaml").read_text()
 
 
-@pytest.mark.parametrize("logged", [2, 4])
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, logged):
+@pytest.mark.parametrize("logged,cut", [(2, False), (4, False), (2, True)])
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, logged, cut):
   config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
   full = tmp_path / "full"
   run_ppo(full, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
   # A run that stopped after its first chunk: checkpoint at update 2, and two rows of metrics, or four
-  # where it was killed after logging its second chunk but before checkpointing it.
+  # where it was killed after logging its second chunk but before checkpointing it, or two and part of
+  # a third where the kill came while it wrote.
   part = tmp_path / "part"
   shutil.copytree(full, part)
   shutil.rmtree(part / "checkpoints" / "4")
@@ -57,6 +58,8 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, logged):
     writer = csv.DictWriter(f, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows[:logged])
+    if cut:
+      f.write(",".join(list(rows[logged].values())[:3]))
   run_ppo(part, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, resume=str(part), tensorboard=False)
   resumed = read_rows(part / "metrics.csv")
   assert [int(r["update"]) for r in resumed] == [1, 2, 3, 4]

@@ -37,12 +37,20 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
 
 
 def trim_rows(path: Path, last_update: int) -> None:
-  """Drop the rows of metrics.csv at `path` (if any) whose update is past `last_update`."""
+  """Drop the rows of metrics.csv at `path` (if any) whose update is past `last_update`, and a last row
+  cut short by a kill."""
   if not path.is_file():
     return
   lines = path.read_text().splitlines(keepends=True)
-  update = next(_csv.reader(lines[:1]), ["update"]).index("update")
-  kept = [line for row, line in zip(_csv.reader(lines[1:]), lines[1:]) if int(row[update]) <= last_update]
+  header = next(_csv.reader(lines[:1]), [])
+  if "update" not in header:
+    return
+  column = header.index("update")
+
+  def keep(row: list[str]) -> bool:
+    return len(row) == len(header) and row[column].isdigit() and int(row[column]) <= last_update
+
+  kept = [line for row, line in zip(_csv.reader(lines[1:]), lines[1:]) if keep(row)]
   if len(kept) < len(lines) - 1:
     path.write_text("".join(lines[:1] + kept))
 
