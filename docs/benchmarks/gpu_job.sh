@@ -58,9 +58,10 @@ run_part() {
     study) # STUDY at full scale (SARGS: more flags), stopped by SIGINT after SS s (what was finished is
         # kept), its results folder packed into one file (only a few files come back from $OUT). A
         # previous call's file, copied to .whl/study_$STUDY.tgz (carried), is unpacked first, so the
-        # study reuses the runs that call finished. Checkpoints stay behind (at 1024 envs x 5 seeds one
-        # is ~150 MB by the CPU runs' ~30 KB per env, over the 16 MiB a returned file may have): the
-        # locomotion study reuses finished runs from their metrics alone; transfer trains them again.
+        # study reuses the runs that call finished. Checkpoints stay behind (legged6's whole training
+        # state at 1024 envs x 5 seeds is 86 MiB with mlp, 134 MiB with recgcn, by jax.eval_shape; a
+        # returned file may have 16 MiB): the locomotion study reuses finished runs from their metrics
+        # alone; transfer trains them again.
         mkdir -p /tmp/studies; [ -f .whl/study_$STUDY.tgz ] && tar xzf .whl/study_$STUDY.tgz -C /tmp/studies
         timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
         tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints -C /tmp/studies $STUDY; ls -la $OUT/study_$STUDY.tgz ;;
