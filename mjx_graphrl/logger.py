@@ -32,6 +32,26 @@ class CsvLogger:
         writer.writerow([_scalar(row.get(c)) for c in self._columns])
 
 
+def drop_rows_after(path: str | Path, column: str, last: int) -> None:
+  """Drop the rows of the CSV at `path` (if any) whose integer `column` is past `last`, and a last row
+  cut short by a kill."""
+  path = Path(path)
+  if not path.is_file():
+    return
+  lines = path.read_text().splitlines(keepends=True)
+  header = next(csv.reader(lines[:1]), [])
+  if column not in header:
+    return
+  i = header.index(column)
+
+  def keep(row: list[str]) -> bool:
+    return len(row) == len(header) and row[i].isdigit() and int(row[i]) <= last
+
+  kept = [line for row, line in zip(csv.reader(lines[1:]), lines[1:]) if keep(row)]
+  if len(kept) < len(lines) - 1:
+    path.write_text("".join(lines[:1] + kept))
+
+
 def _scalar(v):
   if v is None:
     return ""

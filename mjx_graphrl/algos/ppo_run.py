@@ -5,7 +5,6 @@ process 0 alone writes metrics, TensorBoard and the progress bar."""
 
 from __future__ import annotations
 
-import csv as _csv
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -21,7 +20,7 @@ from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
 from mjx_graphrl.envs import env_label, make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.interrupt import StopRequest
-from mjx_graphrl.logger import CsvLogger
+from mjx_graphrl.logger import CsvLogger, drop_rows_after
 from mjx_graphrl.policies import make_policy
 
 
@@ -34,25 +33,6 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
   jitted chunk compiles at most twice."""
   size = math.ceil(num_updates / min(num_evals, num_updates))
   return [*range(size, num_updates, size), num_updates]
-
-
-def trim_rows(path: Path, last_update: int) -> None:
-  """Drop the rows of metrics.csv at `path` (if any) whose update is past `last_update`, and a last row
-  cut short by a kill."""
-  if not path.is_file():
-    return
-  lines = path.read_text().splitlines(keepends=True)
-  header = next(_csv.reader(lines[:1]), [])
-  if "update" not in header:
-    return
-  column = header.index("update")
-
-  def keep(row: list[str]) -> bool:
-    return len(row) == len(header) and row[column].isdigit() and int(row[column]) <= last_update
-
-  kept = [line for row, line in zip(_csv.reader(lines[1:]), lines[1:]) if keep(row)]
-  if len(kept) < len(lines) - 1:
-    path.write_text("".join(lines[:1] + kept))
 
 
 def sharding_for(config: PPOConfig):
@@ -98,7 +78,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     state = multihost.to_global(checkpoint.restore(path, state))
   done_updates = int(multihost.to_host(state.update)[0])
   if resume and main:  # rows a killed run logged after its last checkpoint are trained again: drop them
-    trim_rows(run_dir / "metrics.csv", done_updates)
+    drop_rows_after(run_dir / "metrics.csv", "update", done_updates)
   csv = CsvLogger(run_dir / "metrics.csv", append=resume is not None) if main else None
   if resume and done_updates >= config.num_updates:  # nothing left: say so, not a summary of no training
     if main:

@@ -186,11 +186,15 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
 
 
+def eval_rows(run_dir: str | Path) -> list[dict]:
+  """The rows of run_dir/metrics.csv that hold an evaluation ([] where there is no metrics.csv)."""
+  path = Path(run_dir) / "metrics.csv"
+  return [r for r in csv.DictReader(path.open()) if r.get("eval_length")] if path.is_file() else []
+
+
 def logged_updates(run_dir: Path) -> int:
   """The last update with an evaluation in run_dir/metrics.csv (0 where there is none)."""
-  path = Path(run_dir) / "metrics.csv"
-  rows = list(csv.DictReader(path.open())) if path.is_file() else []
-  return max((int(r["update"]) for r in rows if r.get("eval_length") not in ("", None)), default=0)
+  return max((int(r["update"]) for r in eval_rows(run_dir)), default=0)
 
 
 def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: dict, algo, seed: int,
@@ -217,8 +221,7 @@ def eval_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 def final_eval_length(run_dir: str | Path) -> float:
   """Mean episode length (over seeds) of a PPO run's last evaluation, from its metrics.csv."""
-  rows = [r for r in csv.DictReader((Path(run_dir) / "metrics.csv").open()) if r.get("eval_length")]
-  return float(rows[-1]["eval_length"])
+  return float(eval_rows(run_dir)[-1]["eval_length"])
 
 
 def plot_return_curves(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:
