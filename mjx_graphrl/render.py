@@ -113,7 +113,8 @@ def _split(section: dict) -> tuple[str, dict]:
 
 
 def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPolicy:
-  """Rebuild a run's env and policy and read its latest checkpoint (seed 0 of a multi-seed PPO run).
+  """Rebuild a run's env and policy and read its latest checkpoint (seed 0 of a multi-seed PPO run; a
+  PPO run's policy/ alone will do).
 
   env_overrides replace fields of the run's env config (e.g. num_robots to show a swarm of another size;
   graph policies run on any size). The checkpoint's `like` state is built from shapes only (eval_shape).
@@ -133,9 +134,15 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
     raise ConfigError(f"render: an mlp reads a flat observation of one size: this one was trained on "
                       f"{env_label(env_name, env_cfg)} ({train_env.observation_size}), {label} has "
                       f"{env.observation_size}; only graph policies (gcn, recgcn, consensus) run on another size")
-  path = checkpoint.latest(Path(run_dir) / "checkpoints")
+  if algo_name == "ppo":
+    from mjx_graphrl.algos.ppo_run import latest_policy, restore_policy
+
+    path = latest_policy(run_dir)
+  else:
+    path = checkpoint.latest(Path(run_dir) / "checkpoints")
   if path is None:
-    raise ConfigError(f"render: no checkpoint under {Path(run_dir) / 'checkpoints'}")
+    where = "checkpoints/ or policy/" if algo_name == "ppo" else "checkpoints/"
+    raise ConfigError(f"render: no checkpoint under {Path(run_dir)}/{where}")
   policy = make_policy(policy_name, train_env, **policy_cfg)
   zeros = lambda tree: jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), tree)
   if algo_name == "ppo":
@@ -144,10 +151,10 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
     init = make_train(config, train_env, policy).init
     keys = jnp.stack([jax.random.PRNGKey(i) for i in range(config.num_seeds)])
-    state = checkpoint.restore(path, zeros(jax.eval_shape(jax.vmap(init), keys)))
+    params, stats = restore_policy(path, zeros(jax.eval_shape(jax.vmap(init), keys)))
     first = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)
-    params = first(state.params)
-    stats = first(state.obs_stats) if config.normalize_observations else None
+    params = first(params)
+    stats = first(stats) if config.normalize_observations else None
     squash = config.distribution == "tanh_normal"
   elif algo_name == "imitation":
     from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation

@@ -37,7 +37,8 @@ def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
   assert run_dir.name.startswith("legged6-recgcn-ppo-2"), run_dir.name
   rows = read_rows(run_dir / "metrics.csv")
   assert [int(r["update"]) for r in rows] == [1] and np.isfinite(float(rows[-1]["eval_return"]))
-  assert (run_dir / "checkpoints" / "1").is_dir() and any((run_dir / "tb").iterdir())
+  assert (run_dir / "checkpoints" / "1").is_dir() and (run_dir / "policy" / "1").is_dir()
+  assert any((run_dir / "tb").iterdir())
   assert "done: legged6 recgcn, 320 env steps" in result.stdout
   assert "name: recgcn" in (run_dir / "config.yaml").read_text()
 

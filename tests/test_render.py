@@ -77,7 +77,17 @@ def test_a_trained_multi_seed_ppo_run_renders_from_its_checkpoint(tmp_path):
   for a, b in zip(jax.tree_util.tree_leaves(loaded.params), jax.tree_util.tree_leaves(fresh.params)):
     assert a.shape == b.shape
   assert float(loaded.obs_stats["nodes"].count) > 0 and loaded.squash
-  # Rendered on a bigger swarm than it trained on (graph policies run on any size).
+  # policy/ (read above) holds what the whole-state checkpoint does, and either one alone will do:
+  # results copied without checkpoints (they are the big part) still render.
+  import shutil
+  only_checkpoints = tmp_path / "only_checkpoints"
+  shutil.copytree(run_dir, only_checkpoints, ignore=shutil.ignore_patterns("policy"))
+  from_checkpoint = load_run(only_checkpoints)
+  for a, b in zip(jax.tree_util.tree_leaves((loaded.params, loaded.obs_stats)),
+                  jax.tree_util.tree_leaves((from_checkpoint.params, from_checkpoint.obs_stats)), strict=True):
+    np.testing.assert_array_equal(a, b)
+  shutil.rmtree(run_dir / "checkpoints")
+  # Rendered on a bigger swarm than it trained on (graph policies run on any size), from policy/ alone.
   out = tmp_path / "swarm.mp4"
   result = cli(str(run_dir), "--out", str(out), "--steps", "30", "--every", "3", "--width", "200", "--height",
                "150", "--env-set", "num_robots=12")
@@ -114,6 +124,9 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     capsys.readouterr().err)
   assert main([str(run), "--out", str(run / "config.yaml" / "x.gif")]) == 2  # a folder that is a file
   assert "is a file, not a directory" in capsys.readouterr().err
+  (run / "config.yaml").write_text("env: {name: consensus, num_robots: 4}\npolicy: {name: gcn}\nalgo: {name: ppo}\n")
+  assert main([str(run), "--out", str(tmp_path / "x.gif")]) == 2
+  assert f"error: render: no checkpoint under {run}/checkpoints/ or policy/" in capsys.readouterr().err
 
 
 def test_a_missing_gl_library_is_named_in_the_error(monkeypatch):

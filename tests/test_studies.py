@@ -299,9 +299,14 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   assert [r["eval_return_seed1"] for r in resumed] == [r["eval_return_seed1"] for r in rows]
   assert (part / "checkpoints" / "4").is_dir()
 
-  # Finished but copied without checkpoints: reused where only metrics are read, else trained again.
+  # Finished but copied without checkpoints: reused with its final policy/ (all transfer reads);
+  # without that too, reused where only metrics are read, else trained again.
   shutil.rmtree(full / "checkpoints")
-  train(tmp_path / "full", need_checkpoint=False)
+  assert [p.name for p in (full / "policy").iterdir()] == ["4"]
+  train(tmp_path / "full")
+  assert f"reusing {full} (complete)" in capsys.readouterr().out and not (full / "checkpoints").exists()
+  shutil.rmtree(full / "policy")
+  train(tmp_path / "full", need_policy=False)
   assert f"reusing {full} (complete)" in capsys.readouterr().out and not (full / "checkpoints").exists()
   train(tmp_path / "full")
   assert "reusing" not in capsys.readouterr().out and (full / "checkpoints" / "4").is_dir()

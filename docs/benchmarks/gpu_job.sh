@@ -61,10 +61,14 @@ run_part() {
         # study reuses the runs that call finished. Checkpoints stay behind (legged6's whole training
         # state at 1024 envs x 5 seeds is 86 MiB with mlp, 134 MiB with recgcn, by jax.eval_shape; a
         # returned file may have 16 MiB): the locomotion study reuses finished runs from their metrics
-        # alone; transfer trains them again.
-        mkdir -p /tmp/studies; [ -f .whl/study_$STUDY.tgz ] && tar xzf .whl/study_$STUDY.tgz -C /tmp/studies
+        # alone, transfer and render from their policy/ (params and obs statistics: 3.7 MiB for recgcn
+        # x 5 seeds, 0.3-0.4 MiB for mlp or gcn), packed apart so that too many of them lose only those.
+        mkdir -p /tmp/studies; for f in .whl/study_$STUDY.tgz .whl/study_${STUDY}_policy.tgz; do
+          [ -f $f ] && tar xzf $f -C /tmp/studies; done
         timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
-        tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints -C /tmp/studies $STUDY; ls -la $OUT/study_$STUDY.tgz ;;
+        tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints --exclude=policy -C /tmp/studies $STUDY
+        (cd /tmp/studies && find $STUDY -type d -name policy | tar czf $OUT/study_${STUDY}_policy.tgz -T -)
+        ls -la $OUT/study_$STUDY*.tgz ;;
     *) echo "unknown part $1" ;;
   esac
 }

@@ -52,7 +52,9 @@ def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
 
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
             config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
-  """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ and returns the last metrics.
+  """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ (the whole training state, two
+  kept), policy/<update>/ (params and observation statistics alone, the newest kept: what rendering
+  and zero-shot transfer read) and returns the last metrics.
 
   Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
   resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
@@ -118,6 +120,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s,
                           time.perf_counter() - t0)
         checkpoint.save(ckpt_dir, done_updates, state, keep=2)
+        save_policy(run_dir, done_updates, state)
         bar.update(int(metrics["update"].shape[0]) * steps_per_update)
         bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
         if multihost.any_process(stop.requested):
@@ -139,6 +142,33 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         f"seed(s) on {jax.device_count()} device(s), eval return {ret:.4g},"
         f" last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
   return {**last, "interrupted": interrupted, "wall_s": wall}
+
+
+def save_policy(run_dir: str | Path, update: int, state) -> Path:
+  """A PPO state's params and obs_stats (every seed) into run_dir/policy/<update>/, the newest kept.
+  It is a few MiB where the whole state, env batch and optimizer included, may be a hundred or more,
+  so it can be copied where the checkpoints cannot (the GPU job brings back 16 MiB a file)."""
+  return checkpoint.save(Path(run_dir) / "policy", update, {"params": state.params, "obs_stats": state.obs_stats},
+                         keep=1)
+
+
+def latest_policy(run_dir: str | Path) -> Path | None:
+  """The newest saved policy of a PPO run: run_dir/policy/<update>, or run_dir/checkpoints/<update>
+  where that is newer (runs from before policy/ was written have only checkpoints). None if neither."""
+  found = [p for p in (checkpoint.latest(Path(run_dir) / "policy"), checkpoint.latest(Path(run_dir) / "checkpoints"))
+           if p is not None]
+  return max(found, key=lambda p: (int(p.name), p.parent.name == "policy")) if found else None
+
+
+def restore_policy(path: str | Path, like):
+  """(params, obs_stats) from a path `latest_policy` gave; like: a PPOState of the run's structure
+  (shapes and dtypes; eval_shape of the vmapped init will do)."""
+  path = Path(path)
+  if path.parent.name == "policy":
+    saved = checkpoint.restore(path, {"params": like.params, "obs_stats": like.obs_stats})
+    return saved["params"], saved["obs_stats"]
+  state = checkpoint.restore(path, like)
+  return state.params, state.obs_stats
 
 
 def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s, wall) -> dict:

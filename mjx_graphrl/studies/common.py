@@ -147,15 +147,15 @@ def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dic
 
 
 def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo,
-              seed: int, need_checkpoint: bool = True) -> PPORun:
+              seed: int, need_policy: bool = True) -> PPORun:
   """Train `algo.num_seeds` seeds of (env, policy) in one vmapped `run_ppo`, into runs_dir/<env>-<policy>/.
 
   A run directory that already holds the same config is taken up where it stopped, so that an
   interrupted study (Ctrl-C, or a time limit) continues rather than starts over: reused as it is when
-  its final checkpoint is there, resumed from its latest checkpoint when the run stopped part-way.
-  need_checkpoint=False (studies that read only metrics.csv) also reuses a run whose metrics reached
-  the last update but whose checkpoints were removed (results copied without them, to save space).
-  Any other run directory is trained again from scratch.
+  its final checkpoint or final policy/ is there (results copied without checkpoints, to save space,
+  keep policy/), resumed from its latest checkpoint when the run stopped part-way. need_policy=False
+  (studies that read only metrics.csv) also reuses a run whose metrics reached the last update with
+  neither left. Any other run directory is trained again from scratch.
   """
   import shutil
 
@@ -169,8 +169,10 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   same = (run_dir / "config.yaml").is_file() and (run_dir / "config.yaml").read_text() == text
   latest = checkpoint.latest(run_dir / "checkpoints") if same else None
   done = int(latest.name) if latest is not None else 0
-  if same and (done == algo.num_updates or (latest is None and not need_checkpoint
-                                            and logged_updates(run_dir) == algo.num_updates)):
+  finished = same and logged_updates(run_dir) == algo.num_updates
+  saved = checkpoint.latest(run_dir / "policy") if finished else None
+  if same and (done == algo.num_updates or (saved is not None and int(saved.name) == algo.num_updates)
+               or (finished and latest is None and not need_policy)):
     print(f"reusing {run_dir} (complete)", flush=True)
     return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
   if 0 < done < algo.num_updates:
@@ -198,14 +200,14 @@ def logged_updates(run_dir: Path) -> int:
 
 
 def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: dict, algo, seed: int,
-                need_checkpoint: bool = True):
+                need_policy: bool = True):
   """`train_ppo` for each (env, policy) in `pairs`, with progress lines. Returns (runs, curves):
   {(env, policy): PPORun} and {(env, policy): eval_curve of that run}."""
   runs = {}
   for i, (env, policy) in enumerate(pairs):
     print(f"[{i + 1}/{len(pairs)}] {env} {policy}", flush=True)
     runs[(env, policy)] = train_ppo(runs_dir, env, env_overrides, policy, policy_overrides.get(policy, {}),
-                                    algo, seed, need_checkpoint)
+                                    algo, seed, need_policy)
   return runs, {pair: eval_curve(r.run_dir) for pair, r in runs.items()}
 
 

@@ -112,7 +112,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps", flush=True)
   # Only metrics.csv is read: runs copied back without their checkpoints are reused too.
   runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed,
-                                    need_checkpoint=False)
+                                    need_policy=False)
 
   results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
              "runs": {}, "experiments": {}, "claims": []}

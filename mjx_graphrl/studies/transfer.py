@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_graphrl import checkpoint
 from mjx_graphrl.algos.ppo import PPOConfig, PPOState, make_train
+from mjx_graphrl.algos.ppo_run import latest_policy, restore_policy
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import make_policy
@@ -83,14 +83,13 @@ def _seed_keys(seed: int, n: int) -> jax.Array:
 
 
 def restore_params(run: common.PPORun, algo: PPOConfig):
-  """(params, obs_stats) of every seed [S, ...] from the run's latest checkpoint."""
+  """(params, obs_stats) of every seed [S, ...] from the run's latest saved policy (or checkpoint)."""
   env = make_env(run.env, **run.env_overrides)
   policy = make_policy(run.policy, env, **run.policy_overrides)
   init = make_train(algo, env, policy).init
   like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype),
                                 jax.eval_shape(jax.vmap(init), _seed_keys(0, algo.num_seeds)))
-  state = checkpoint.restore(checkpoint.latest(run.run_dir / "checkpoints"), like)
-  return state.params, state.obs_stats
+  return restore_policy(latest_policy(run.run_dir), like)
 
 
 def zero_shot_returns(params, obs_stats, env, policy_name: str, policy_overrides: dict, algo: PPOConfig,
