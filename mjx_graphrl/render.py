@@ -458,7 +458,7 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
 def main(argv: list[str] | None = None) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
-  parser.add_argument("run_dir", nargs="?", help="a run directory (config.yaml + checkpoints/)")
+  parser.add_argument("run_dir", nargs="?", help="a run directory (config.yaml + checkpoints/, or policy/ for PPO)")
   parser.add_argument("--out", required=True, help="video file: .mp4 or .gif")
   defaults = RenderConfig()
   parser.add_argument("--steps", type=int, default=defaults.steps, help="env steps to roll out")
