@@ -135,7 +135,7 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
                       f"{env_label(env_name, env_cfg)} ({train_env.observation_size}), {label} has "
                       f"{env.observation_size}; only graph policies (gcn, recgcn, consensus) run on another size")
   if algo_name == "ppo":
-    from mjx_graphrl.algos.ppo_run import latest_policy, restore_policy
+    from mjx_graphrl.algos.ppo_run import latest_policy, load_policy
 
     path = latest_policy(run_dir)
   else:
@@ -144,14 +144,11 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
     where = "checkpoints/ or policy/" if algo_name == "ppo" else "checkpoints/"
     raise ConfigError(f"render: no checkpoint under {Path(run_dir)}/{where}")
   policy = make_policy(policy_name, train_env, **policy_cfg)
-  zeros = lambda tree: jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), tree)
   if algo_name == "ppo":
-    from mjx_graphrl.algos.ppo import PPOConfig, make_train
+    from mjx_graphrl.algos.ppo import PPOConfig
 
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
-    init = make_train(config, train_env, policy).init
-    keys = jnp.stack([jax.random.PRNGKey(i) for i in range(config.num_seeds)])
-    params, stats = restore_policy(path, zeros(jax.eval_shape(jax.vmap(init), keys)))
+    params, stats = load_policy(path, config, train_env, policy)
     first = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)
     params = first(params)
     stats = first(stats) if config.normalize_observations else None
@@ -161,7 +158,8 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
 
     config = build_config(ImitationConfig, algo_cfg, "imitation algo")
     init = make_imitation(config, train_env, policy)[0]
-    state = checkpoint.restore(path, zeros(jax.eval_shape(init, jax.random.PRNGKey(0))))
+    like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), jax.eval_shape(init, jax.random.PRNGKey(0)))
+    state = checkpoint.restore(path, like)
     params, stats, squash = state.params, None, False
   else:
     raise ConfigError(f"render: unknown algorithm '{algo_name}' in {run_dir}/config.yaml")

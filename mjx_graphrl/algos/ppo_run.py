@@ -24,7 +24,9 @@ from mjx_graphrl.logger import CsvLogger, drop_rows_after
 from mjx_graphrl.policies import make_policy
 
 
-def _seed_keys(seed: int, num_seeds: int) -> jax.Array:
+def seed_keys(seed: int, num_seeds: int) -> jax.Array:
+  """PRNG keys [num_seeds] of seeds seed, seed + 1, ...: a run's init keys, and at seed + 10_000 its
+  evaluation keys (the transfer study evaluates with those too)."""
   return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(num_seeds)])
 
 
@@ -69,7 +71,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   chunk = jax.jit(lambda s, n: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=n),
                   static_argnums=1)
   evaluate = jax.jit(jax.vmap(fns.evaluate))
-  state = init(multihost.to_global(_seed_keys(seed, config.num_seeds)))
+  state = init(multihost.to_global(seed_keys(seed, config.num_seeds)))
   main = multihost.is_main()
 
   ckpt_dir = run_dir / "checkpoints"
@@ -94,7 +96,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     writer = SummaryWriter(str(run_dir / "tb"))
 
   steps_per_update = config.steps_per_update
-  eval_keys = multihost.to_global(_seed_keys(seed + 10_000, config.num_seeds))
+  eval_keys = multihost.to_global(seed_keys(seed + 10_000, config.num_seeds))
   if resume and main:
     print(f"resumed from {path} (update {done_updates})", flush=True)
   if config.num_evals > config.num_updates and main:
@@ -160,10 +162,13 @@ def latest_policy(run_dir: str | Path) -> Path | None:
   return max(found, key=lambda p: (int(p.name), p.parent.name == "policy")) if found else None
 
 
-def restore_policy(path: str | Path, like):
-  """(params, obs_stats) from a path `latest_policy` gave; like: a PPOState of the run's structure
-  (shapes and dtypes; eval_shape of the vmapped init will do)."""
+def load_policy(path: str | Path, config: PPOConfig, env, policy):
+  """(params, obs_stats) of every seed [S, ...] from a path `latest_policy` gave, read into the
+  structure of make_train(config, env, policy)'s vmapped state (built from shapes only, eval_shape)."""
   path = Path(path)
+  init = make_train(config, env, policy).init
+  like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype),
+                                jax.eval_shape(jax.vmap(init), seed_keys(0, config.num_seeds)))
   if path.parent.name == "policy":
     saved = checkpoint.restore(path, {"params": like.params, "obs_stats": like.obs_stats})
     return saved["params"], saved["obs_stats"]

@@ -16,11 +16,10 @@ import dataclasses
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from mjx_graphrl.algos.ppo import PPOConfig, PPOState, make_train
-from mjx_graphrl.algos.ppo_run import latest_policy, restore_policy
+from mjx_graphrl.algos.ppo_run import latest_policy, load_policy, seed_keys
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import make_policy
@@ -78,18 +77,11 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
   return dataclasses.replace(s, algo=common.override_ppo(s.algo, seeds, timesteps, ppo_set))
 
 
-def _seed_keys(seed: int, n: int) -> jax.Array:
-  return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(n)])
-
-
 def restore_params(run: common.PPORun, algo: PPOConfig):
   """(params, obs_stats) of every seed [S, ...] from the run's latest saved policy (or checkpoint)."""
   env = make_env(run.env, **run.env_overrides)
   policy = make_policy(run.policy, env, **run.policy_overrides)
-  init = make_train(algo, env, policy).init
-  like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype),
-                                jax.eval_shape(jax.vmap(init), _seed_keys(0, algo.num_seeds)))
-  return restore_policy(latest_policy(run.run_dir), like)
+  return load_policy(latest_policy(run.run_dir), algo, env, policy)
 
 
 def zero_shot_returns(params, obs_stats, env, policy_name: str, policy_overrides: dict, algo: PPOConfig,
@@ -102,7 +94,7 @@ def zero_shot_returns(params, obs_stats, env, policy_name: str, policy_overrides
   stats = {k: v for k, v in obs_stats.items() if k != "state"}  # [obs_dim] statistics are size-specific
   # evaluate reads only params and obs_stats of the state.
   state = PPOState(params, None, stats, None, None, None, None, None, None)
-  out = jax.device_get(jax.jit(jax.vmap(evaluate))(state, _seed_keys(seed + 10_000, algo.num_seeds)))
+  out = jax.device_get(jax.jit(jax.vmap(evaluate))(state, seed_keys(seed + 10_000, algo.num_seeds)))
   return np.asarray(out["eval_return"]), np.asarray(out["eval_length"])
 
 
