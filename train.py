@@ -177,12 +177,28 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
     tmp = run_dir / "config.yaml.tmp"
     tmp.write_text(resolved_yaml)
     tmp.replace(run_dir / "config.yaml")
-  if algo_name == "imitation":
-    from mjx_graphrl.algos.imitation_run import run_imitation
-    run_imitation(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config)
-  else:
-    from mjx_graphrl.algos.ppo_run import run_ppo
-    run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
+  try:
+    if algo_name == "imitation":
+      from mjx_graphrl.algos.imitation_run import run_imitation
+      run_imitation(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config)
+    else:
+      from mjx_graphrl.algos.ppo_run import run_ppo
+      run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
+  except KeyboardInterrupt:  # Ctrl-C before the loop, pressed twice, or in the final evaluation: one line
+    print(interrupted_line(run_dir, algo_name), file=sys.stderr)
+    from mjx_graphrl.interrupt import exit_skipping_teardown
+    exit_skipping_teardown(130)  # every checkpoint is written whole already
+
+
+def interrupted_line(run_dir: Path, algo_name: str) -> str:
+  """What a run stopped by KeyboardInterrupt leaves: its newest checkpoint, and how to go on."""
+  from mjx_graphrl import checkpoint
+
+  latest = checkpoint.latest(run_dir / "checkpoints")
+  if latest is None:
+    return f"interrupted before the first checkpoint: nothing to resume in {run_dir}"
+  resume = f"; add resume={run_dir} to the same overrides to continue from it" if algo_name == "ppo" else ""
+  return f"interrupted: the last checkpoint, {latest}, is kept{resume}"
 
 
 # Settings a resumed run may change: where it runs and how far (a longer algo.total_timesteps extends

@@ -152,7 +152,6 @@ def test_the_override_check_leaves_sweeps_and_hydra_flags_to_hydra():
 def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_path, monkeypatch):
   """`algo=ppo_thesis` and `algo.mode=bc` runs get their own default names (not `ppo` / `imitation`);
   in process, with the trainers replaced: the name is all this checks (the CLI tests train for real)."""
-  import importlib.util
   from pathlib import Path
 
   from hydra import compose, initialize_config_dir
@@ -160,9 +159,7 @@ def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_pat
 
   from mjx_graphrl.algos import imitation_run, ppo_run
 
-  spec = importlib.util.spec_from_file_location("train_cli", ROOT / "train.py")
-  train_py = importlib.util.module_from_spec(spec)
-  spec.loader.exec_module(train_py)
+  train_py = load_train_py()
   names = []
   monkeypatch.setattr(ppo_run, "run_ppo", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
   monkeypatch.setattr(imitation_run, "run_imitation", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
@@ -172,3 +169,71 @@ def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_pat
       cfg = compose("config", overrides=overrides)
     train_py.launch(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_yaml(cfg), preset)
   assert [re.sub(r"-\d{8}-\d{6}$", "", n) for n in names] == ["consensus-gcn-ppo_thesis", "consensus-consensus-bc"]
+
+
+def load_train_py():
+  import importlib.util
+
+  spec = importlib.util.spec_from_file_location("train_cli", ROOT / "train.py")
+  train_py = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(train_py)
+  return train_py
+
+
+def test_ctrl_c_in_the_final_evaluation_is_one_line_and_exit_130(tmp_path):
+  """SIGINT after training, while the evaluation table is computed (outside the loop's own Ctrl-C
+  handling): no traceback, exit 130, and the line names the checkpoint that stays."""
+  import signal
+  import time
+
+  from conftest import cpu_subprocess_env
+
+  run_dir = tmp_path / "run"
+  evaluation = [a for a in TINY if not a.startswith("algo.eval_")]  # the default, long evaluation
+  proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *evaluation, f"run_dir={run_dir}"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                          env=cpu_subprocess_env())
+  deadline = time.monotonic() + 240
+  while not (run_dir / "loss.png").is_file() and proc.poll() is None and time.monotonic() < deadline:
+    time.sleep(0.2)  # loss.png is drawn after the last checkpoint, just before the evaluation starts
+  time.sleep(0.5)
+  proc.send_signal(signal.SIGINT)
+  _, err = proc.communicate(timeout=120)
+  assert proc.returncode == 130, err[-2000:]
+  assert "Traceback" not in err
+  assert err.strip().splitlines()[-1] == f"interrupted: the last checkpoint, {run_dir}/checkpoints/4, is kept"
+  assert not (run_dir / "eval.md").exists()
+
+
+def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monkeypatch, capsys):
+  """In process, with the trainer replaced by a Ctrl-C at its start: the PPO line without a checkpoint,
+  and with one (then it says how to resume)."""
+  from hydra import compose, initialize_config_dir
+  from omegaconf import OmegaConf
+
+  from mjx_graphrl import interrupt
+  from mjx_graphrl.algos import ppo_run
+
+  train_py = load_train_py()
+
+  def ctrl_c(*args, **kwargs):
+    raise KeyboardInterrupt
+
+  def exit_code(code):
+    raise SystemExit(code)
+
+  monkeypatch.setattr(ppo_run, "run_ppo", ctrl_c)
+  monkeypatch.setattr(interrupt, "exit_skipping_teardown", exit_code)
+  run_dir = tmp_path / "run"
+  with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
+    cfg = compose("config", overrides=["algo=ppo", "policy=gcn", f"run_dir={run_dir}"])
+  for saved in (None, 3):
+    if saved:
+      (run_dir / "checkpoints" / str(saved)).mkdir(parents=True)
+    with pytest.raises(SystemExit) as stop:
+      train_py.launch(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_yaml(cfg), "ppo")
+    assert stop.value.code == 130
+  lines = capsys.readouterr().err.strip().splitlines()
+  assert lines == [f"interrupted before the first checkpoint: nothing to resume in {run_dir}",
+                   f"interrupted: the last checkpoint, {run_dir}/checkpoints/3, is kept; add resume={run_dir} "
+                   "to the same overrides to continue from it"]
