@@ -459,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("run_dir", nargs="?", help="a run directory (config.yaml + checkpoints/, or policy/ for PPO)")
   parser.add_argument("--out", required=True, help="video file: .mp4 or .gif")
   defaults = RenderConfig()
-  parser.add_argument("--steps", type=int, default=defaults.steps, help="env steps to roll out")
+  parser.add_argument("--steps", type=int, default=defaults.steps,
+                      help=f"env steps to roll out (default {defaults.steps})")
   parser.add_argument("--fps", type=int, default=defaults.fps)
   parser.add_argument("--every", type=int, default=defaults.every, help="env steps per frame (0 = real time)")
   parser.add_argument("--width", type=int, default=defaults.width)
