@@ -43,6 +43,7 @@ import numpy as np
 
 from mjx_graphrl.config import build_config, check, parse_assignments
 from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
+from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 # The policy an env trains by default (configs/env/*.yaml), for --untrained without --policy.
@@ -404,26 +405,34 @@ def check_writable(path: str | Path) -> str:
 
 
 def write_video(frames: np.ndarray, path: str | Path, fps: int) -> Path:
-  """Write frames [T, H, W, 3] uint8 as .gif (Pillow) or .mp4 (H.264 through imageio-ffmpeg)."""
+  """Write frames [T, H, W, 3] uint8 as .gif (Pillow) or .mp4 (H.264 through imageio-ffmpeg). The file
+  is written beside `path` and moved there when whole, so Ctrl-C never leaves half a video (nor
+  removes one that was there)."""
   path = Path(path)
   suffix = video_suffix(path)
   path.parent.mkdir(parents=True, exist_ok=True)
+  partial = path.with_name(f".{path.stem}.partial{suffix}")  # ffmpeg picks the container by the suffix
   frames = np.asarray(frames, np.uint8)
-  if suffix == ".gif":
-    from PIL import Image
+  try:
+    if suffix == ".gif":
+      from PIL import Image
 
-    images = [Image.fromarray(f) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)), loop=0)
-    return path
-  imageio = _mp4_writer()
-  h, w = frames.shape[1] // 2 * 2, frames.shape[2] // 2 * 2  # yuv420p needs even sizes
-  with warnings.catch_warnings():  # JAX warns about any fork; ffmpeg is exec'd at once
-    warnings.simplefilter("ignore", RuntimeWarning)
-    writer = imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264", macro_block_size=2,
-                          pixelformat="yuv420p", ffmpeg_log_level="error")
-    with writer:
-      for f in frames[:, :h, :w]:
-        writer.append_data(f)
+      images = [Image.fromarray(f) for f in frames]
+      images[0].save(partial, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)),
+                     loop=0)
+    else:
+      imageio = _mp4_writer()
+      h, w = frames.shape[1] // 2 * 2, frames.shape[2] // 2 * 2  # yuv420p needs even sizes
+      with warnings.catch_warnings():  # JAX warns about any fork; ffmpeg is exec'd at once
+        warnings.simplefilter("ignore", RuntimeWarning)
+        writer = imageio.get_writer(partial, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                    macro_block_size=2, pixelformat="yuv420p", ffmpeg_log_level="error")
+        with writer:
+          for f in frames[:, :h, :w]:
+            writer.append_data(f)
+    partial.replace(path)
+  finally:
+    partial.unlink(missing_ok=True)
   return path
 
 
@@ -500,10 +509,17 @@ def main(argv: list[str] | None = None) -> int:
   except ConfigError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
+  except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback
+    print(f"interrupted: {args.out} was not written", file=sys.stderr)
+    return 130
   print(f"wrote {result['path']}: {result['frames']} frames ({config.steps} steps, every {result['every']}), "
         f"{name} {loaded.policy.name}, return {result['return']:.4g}")
   return 0
 
 
 if __name__ == "__main__":
-  sys.exit(main())
+  redeliver_swallowed_ctrl_c()
+  code = main()
+  if code == 130:  # nothing was being saved: leave without a teardown that can crash after Ctrl-C
+    exit_skipping_teardown(code)
+  sys.exit(code)

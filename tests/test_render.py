@@ -167,3 +167,29 @@ def test_mp4_without_its_writer_fails_before_the_rollout(tmp_path, monkeypatch):
   monkeypatch.setattr(render_module, "rollout", no_rollout)
   with pytest.raises(ConfigError, match=r"\.mp4 needs imageio and imageio-ffmpeg"):
     render(untrained("consensus", "consensus", {"num_robots": 4}), tmp_path / "x.mp4")
+
+
+def test_ctrl_c_while_writing_keeps_the_old_video_and_no_partial_file(tmp_path, monkeypatch, capsys):
+  from mjx_graphrl import render as render_module
+
+  frames = np.random.default_rng(0).integers(0, 255, (3, 8, 8, 3), dtype=np.uint8)
+  out = tmp_path / "walk.gif"
+  render_module.write_video(frames, out, fps=10)
+  assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.gif"]  # written whole, nothing beside it
+  before = out.read_bytes()
+
+  def half_then_ctrl_c(self, fp, *args, **kwargs):
+    open(fp, "wb").write(b"GIF89a")  # a few bytes of the new file, then the key press
+    raise KeyboardInterrupt
+
+  monkeypatch.setattr(Image.Image, "save", half_then_ctrl_c)
+  with pytest.raises(KeyboardInterrupt):
+    render_module.write_video(frames[::-1], out, fps=10)
+  assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["walk.gif"]
+  # The CLI turns it into one line and exit 130.
+  def ctrl_c(*args, **kwargs):
+    raise KeyboardInterrupt
+
+  monkeypatch.setattr(render_module, "render", ctrl_c)
+  assert render_module.main(["--untrained", "--env", "consensus", "--out", str(out)]) == 130
+  assert capsys.readouterr().err.strip().splitlines()[-1] == f"interrupted: {out} was not written"
