@@ -165,7 +165,7 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   else:
     from mjx_graphrl.algos.ppo_run import sharding_for
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
-    sharding_for(config)  # the batch must split over the devices
+    sharding_for(config, env)  # the batch must split over the devices (and not hang on CPU ones)
     if raw.get("resume") and not (Path(raw["resume"]) / "checkpoints").is_dir():
       raise ConfigError(f"resume: {raw['resume']} has no checkpoints/ directory")
 

@@ -6,6 +6,7 @@ process 0 alone writes metrics, TensorBoard and the progress bar."""
 from __future__ import annotations
 
 import math
+import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -37,12 +38,35 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
   return [*range(size, num_updates, size), num_updates]
 
 
-def sharding_for(config: PPOConfig):
+# jaxlib 0.10.2's batched LAPACK kernels (MJX's solver factors each env's matrix with one) split a
+# batch over XLA's CPU thread pool, one thread per core, and wait for the parts: when every thread
+# already runs a device's program (forced CPU devices >= cores), nobody runs the parts and the run
+# hangs. Seen with 32 creatures per device on 2 devices and 2 cores (16 per device ran).
+CPU_LAPACK_SAFE_BATCH = 16
+
+
+def sharding_for(config: PPOConfig, env=None):
   """The env sharding over all devices for this config (None on one device); ConfigError where the
-  batch does not split over the devices or several seeds meet several devices."""
+  batch does not split over the devices, several seeds meet several devices, or `env` (a MuJoCo
+  creature) would hang on forced CPU devices (above)."""
   if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
+  devices, cores = jax.local_device_count(), len(os.sched_getaffinity(0))
+  # Each device steps its share of the rollout's envs, and maybe all of the evaluation's.
+  per_device = max(config.num_envs // devices, config.eval_envs)
+  if (1 < devices and cores <= devices and per_device > CPU_LAPACK_SAFE_BATCH and jax.default_backend() == "cpu"
+      and _runs_mujoco(env)):
+    raise ConfigError(
+      f"ppo: {devices} CPU devices on {cores} cores hang in jaxlib's batched LAPACK (MJX's solver) with more than "
+      f"{CPU_LAPACK_SAFE_BATCH} creatures per device; keep algo.num_envs <= {CPU_LAPACK_SAFE_BATCH * devices} and "
+      f"algo.eval_envs <= {CPU_LAPACK_SAFE_BATCH}, or force fewer devices than cores")
   return device_sharding(config.num_envs) if config.num_seeds == 1 else None
+
+
+def _runs_mujoco(env) -> bool:
+  from mjx_graphrl.envs.brax_adapter import BraxEnv
+
+  return hasattr(env, "mj_model") or isinstance(env, BraxEnv)
 
 
 def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
@@ -66,7 +90,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   env = make_env(env_name, **env_overrides)
   label = env_label(env_name, env_overrides)  # legged6-num_legs=12 where an override changed the creature
   policy = make_policy(policy_name, env, **policy_overrides)
-  fns = make_train(config, env, policy, sharding_for(config))
+  fns = make_train(config, env, policy, sharding_for(config, env))
   init = jax.jit(jax.vmap(fns.init))
   chunk = jax.jit(lambda s, n: jax.lax.scan(lambda c, _: jax.vmap(fns.update)(c), s, None, length=n),
                   static_argnums=1)
