@@ -1,0 +1,27 @@
+"""The hang behind ppo_run.CPU_LAPACK_SAFE_BATCH (docs/benchmarks.md, "Several GPUs of one host"), without
+the project: a batched Cholesky of [n, 42, 42] sharded over 2 forced CPU devices, in a loop.
+
+  timeout 60 python docs/benchmarks/cpu_lapack_hang.py 64 2000   # hung in 5 of 6 tries (2 cores, jax/jaxlib 0.10.2)
+  timeout 60 python docs/benchmarks/cpu_lapack_hang.py 32 3000   # ran
+
+On a 2-core machine both of XLA's CPU pool threads end up in lapack_spotrf's ParallelBatchMap, each
+waiting for the parts of its batch that it queued on that same pool.
+"""
+
+import os
+import sys
+
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+os.environ["JAX_PLATFORMS"] = "cpu"
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from jax.sharding import NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
+
+n, iters = int(sys.argv[1]), int(sys.argv[2])
+sharding = NamedSharding(jax.make_mesh((2,), ("d",)), P("d"))
+a = jax.random.normal(jax.random.PRNGKey(0), (n, 42, 42))
+a = jax.device_put(a @ jnp.swapaxes(a, -1, -2) + 42 * jnp.eye(42), sharding)
+loop = jax.jit(lambda a: jax.lax.fori_loop(0, iters, lambda i, x: x + 1e-3 * jnp.linalg.cholesky(x), a),
+               in_shardings=sharding, out_shardings=sharding)
+print(n, float(loop(a).sum()), flush=True)
