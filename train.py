@@ -187,7 +187,7 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   except KeyboardInterrupt:  # Ctrl-C before the loop, pressed twice, or in the final evaluation: one line
     print(interrupted_line(run_dir, algo_name), file=sys.stderr)
     from mjx_graphrl.interrupt import exit_skipping_teardown
-    exit_skipping_teardown(130)  # every checkpoint is written whole already
+    exit_skipping_teardown(130)  # orbax names a checkpoint <step> only once it is whole
 
 
 def interrupted_line(run_dir: Path, algo_name: str) -> str:

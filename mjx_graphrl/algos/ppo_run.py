@@ -51,7 +51,8 @@ def sharding_for(config: PPOConfig, env=None):
   creature) would hang on forced CPU devices (above)."""
   if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
-  devices, cores = jax.local_device_count(), len(os.sched_getaffinity(0))
+  devices = jax.local_device_count()
+  cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()  # (macOS: no affinity)
   # Each device steps its share of the rollout's envs, and maybe all of the evaluation's.
   per_device = max(config.num_envs // devices, config.eval_envs)
   if (1 < devices and cores <= devices and per_device > CPU_LAPACK_SAFE_BATCH and jax.default_backend() == "cpu"
