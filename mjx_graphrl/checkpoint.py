@@ -45,7 +45,10 @@ def latest(directory: str | Path) -> Path | None:
 
 
 def restore(path: str | Path, like: Any) -> Any:
-  """Read a checkpoint back into the structure (and dtypes) of `like`."""
+  """Read a checkpoint back into the structure (and dtypes) of `like`: arrays, or their shapes alone
+  (jax.eval_shape's ShapeDtypeStructs, so that a caller need not build the state to restore it)."""
+  like = jax.tree_util.tree_map(
+    lambda x: np.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, like)
   leaves, treedef = jax.tree_util.tree_flatten(multihost.to_host(like))
   stored = ocp.StandardCheckpointer().restore(Path(path).absolute(), _stored(leaves))
   restored = [stored.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]

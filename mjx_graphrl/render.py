@@ -159,8 +159,7 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
 
     config = build_config(ImitationConfig, algo_cfg, "imitation algo")
     init = make_imitation(config, train_env, policy)[0]
-    like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), jax.eval_shape(init, jax.random.PRNGKey(0)))
-    state = checkpoint.restore(path, like)
+    state = checkpoint.restore(path, jax.eval_shape(init, jax.random.PRNGKey(0)))
     params, stats, squash = state.params, None, False
   else:
     raise ConfigError(f"render: unknown algorithm '{algo_name}' in {run_dir}/config.yaml")

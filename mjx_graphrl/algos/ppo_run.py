@@ -192,8 +192,7 @@ def load_policy(path: str | Path, config: PPOConfig, env, policy):
   structure of make_train(config, env, policy)'s vmapped state (built from shapes only, eval_shape)."""
   path = Path(path)
   init = make_train(config, env, policy).init
-  like = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype),
-                                jax.eval_shape(jax.vmap(init), seed_keys(0, config.num_seeds)))
+  like = jax.eval_shape(jax.vmap(init), seed_keys(0, config.num_seeds))
   if path.parent.name == "policy":
     saved = checkpoint.restore(path, {"params": like.params, "obs_stats": like.obs_stats})
     return saved["params"], saved["obs_stats"]
