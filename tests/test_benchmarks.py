@@ -128,7 +128,8 @@ def test_scaling_runs_train_py_on_1_and_2_forced_devices_with_twice_the_envs(tmp
   # 2-device run evaluates half as often, so both runs' chunks hold two updates each.
   chunks = [read_chunks(tmp_path / f"devices{d}" / "metrics.csv") for d in (1, 2)]
   assert [[c["updates"] for c in run] for run in chunks] == [[2, 2, 2, 2], [2, 2]]
-  assert "algo.num_envs=16" in capsys.readouterr().out
+  printed = capsys.readouterr().out
+  assert "algo.num_envs=16" in printed and "on 2 device(s)" in printed  # train.py's own lines are echoed
   assert two["speedup"] == pytest.approx(two["steady_steps_per_s"] / one["steady_steps_per_s"])
   assert two["update_time_ratio"] == pytest.approx(two["update_s"] / one["update_s"]) and two["speedup_target"] == 1.8
   assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -146,7 +147,8 @@ def test_scaling_writes_each_run_row_when_it_finishes(tmp_path, monkeypatch):
   monkeypatch.setattr(scaling, "run_one", fake_run_one)
   out = tmp_path / "scaling.jsonl"
   with pytest.raises(SystemExit, match="2 device"):
-    scaling.main(["--cpu", "--devices", "1", "2", "--evals", "4", "--run-root", str(tmp_path), "--out", str(out)])
+    scaling.main(["--cpu", "--devices", "1", "2", "--env", "consensus", "--evals", "4", "--run-root", str(tmp_path),
+                  "--out", str(out)])
   (row,) = (json.loads(line) for line in out.read_text().splitlines())
   assert row["devices"] == 1 and row["speedup"] == 1.0 and row["device"] == "cpu"
 
@@ -177,6 +179,19 @@ def test_scaling_rejects_bad_input_before_training(tmp_path):
       main(["--devices", "1", "--run-root", str(tmp_path / "r")])
     assert e.value.code == 2
   assert not (tmp_path / "r").exists()  # nothing ran
+
+
+def test_scaling_refuses_creatures_on_as_many_forced_devices_as_cores_before_the_first_run(tmp_path, capsys):
+  """train.py would refuse the last run only (ppo_run.sharding_for), after the 1-device run's whole budget."""
+  import os
+
+  from mjx_graphrl.benchmarks.scaling import main
+
+  n = max(2, len(os.sched_getaffinity(0)))
+  with pytest.raises(SystemExit) as e:
+    main(["--cpu", "--devices", "1", str(n), "--evals", str(2 * n), "--run-root", str(tmp_path / "r")])
+  assert e.value.code == 2 and f"--cpu: {n} forced devices on" in capsys.readouterr().err
+  assert not (tmp_path / "r").exists()
 
 
 def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):

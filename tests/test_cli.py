@@ -240,7 +240,8 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monk
 
 
 def test_creatures_on_as_many_forced_cpu_devices_as_cores_are_refused_before_they_hang(tmp_path):
-  """jaxlib's batched LAPACK deadlocks there (ppo_run.CPU_LAPACK_SAFE_BATCH): one line, exit 2."""
+  """jaxlib's batched LAPACK can deadlock there (ppo_run.sharding_for), even at 16 creatures per device:
+  one line, exit 2."""
   import os
 
   from conftest import cpu_subprocess_env
@@ -249,10 +250,9 @@ def test_creatures_on_as_many_forced_cpu_devices_as_cores_are_refused_before_the
   env = cpu_subprocess_env()
   env["XLA_FLAGS"] = f"{env['XLA_FLAGS']} --xla_force_host_platform_device_count={max(2, cores)}"
   result = subprocess.run([sys.executable, str(ROOT / "train.py"), "env=legged6", "policy=mlp",
-                           f"algo.num_envs={32 * max(2, cores)}", "algo.eval_envs=16", f"run_dir={tmp_path / 'run'}"],
+                           f"algo.num_envs={8 * max(2, cores)}", "algo.eval_envs=8", f"run_dir={tmp_path / 'run'}"],
                           capture_output=True, text=True, timeout=300, cwd=ROOT, env=env, check=False)
   assert result.returncode == 2, result.stderr[-2000:]
   assert result.stderr.strip() == (
-    f"error: ppo: {max(2, cores)} CPU devices on {cores} cores hang in jaxlib's batched LAPACK (MJX's solver) with "
-    f"more than 16 creatures per device; keep algo.num_envs <= {16 * max(2, cores)} and algo.eval_envs <= 16, or "
-    "force fewer devices than cores")
+    f"error: ppo: {max(2, cores)} CPU devices on {cores} cores can hang in jaxlib's batched LAPACK (MJX's solver); "
+    "force fewer devices than cores (--xla_force_host_platform_device_count in XLA_FLAGS), or use GPUs")

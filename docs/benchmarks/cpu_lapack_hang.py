@@ -1,8 +1,8 @@
-"""The hang behind ppo_run.CPU_LAPACK_SAFE_BATCH (docs/benchmarks.md, "Several GPUs of one host"), without
+"""The hang behind ppo_run.sharding_for's refusal (docs/benchmarks.md, "Several GPUs of one host"), without
 the project: a batched Cholesky of [n, 42, 42] sharded over 2 forced CPU devices, in a loop.
 
   timeout 60 python docs/benchmarks/cpu_lapack_hang.py 64 2000   # hung in 5 of 6 tries (2 cores, jax/jaxlib 0.10.2)
-  timeout 60 python docs/benchmarks/cpu_lapack_hang.py 32 3000   # ran
+  timeout 60 python docs/benchmarks/cpu_lapack_hang.py 32 3000   # ran (3 of 3 at 20000 steps too, as did n = 2 to 24)
 
 On a 2-core machine both of XLA's CPU pool threads end up in lapack_spotrf's ParallelBatchMap, each
 waiting for the parts of its batch that it queued on that same pool.

@@ -40,27 +40,22 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
 
 # jaxlib 0.10.2's batched LAPACK kernels (MJX's solver factors each env's matrix with one) split a
 # batch over XLA's CPU thread pool, one thread per core, and wait for the parts: when every thread
-# already runs a device's program (forced CPU devices >= cores), nobody runs the parts and the run
-# hangs. Seen with 32 creatures per device on 2 devices and 2 cores (16 per device ran).
-CPU_LAPACK_SAFE_BATCH = 16
+# already runs a device's program (forced CPU devices >= cores), nobody may be left to run the parts,
+# and the run hangs. Seen on 2 devices and 2 cores with 32 and with 16 creatures per device.
 
 
 def sharding_for(config: PPOConfig, env=None):
   """The env sharding over all devices for this config (None on one device); ConfigError where the
   batch does not split over the devices, several seeds meet several devices, or `env` (a MuJoCo
-  creature) would hang on forced CPU devices (above)."""
+  creature) could hang on forced CPU devices (above)."""
   if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
   devices = jax.local_device_count()
   cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()  # (macOS: no affinity)
-  # Each device steps its share of the rollout's envs, and maybe all of the evaluation's.
-  per_device = max(config.num_envs // devices, config.eval_envs)
-  if (1 < devices and cores <= devices and per_device > CPU_LAPACK_SAFE_BATCH and jax.default_backend() == "cpu"
-      and _runs_mujoco(env)):
+  if 1 < devices and cores <= devices and jax.default_backend() == "cpu" and _runs_mujoco(env):
     raise ConfigError(
-      f"ppo: {devices} CPU devices on {cores} cores hang in jaxlib's batched LAPACK (MJX's solver) with more than "
-      f"{CPU_LAPACK_SAFE_BATCH} creatures per device; keep algo.num_envs <= {CPU_LAPACK_SAFE_BATCH * devices} and "
-      f"algo.eval_envs <= {CPU_LAPACK_SAFE_BATCH}, or force fewer devices than cores")
+      f"ppo: {devices} CPU devices on {cores} cores can hang in jaxlib's batched LAPACK (MJX's solver); force "
+      "fewer devices than cores (--xla_force_host_platform_device_count in XLA_FLAGS), or use GPUs")
   return device_sharding(config.num_envs) if config.num_seeds == 1 else None
 
 

@@ -92,10 +92,14 @@ def run_one(devices: int, args, run_dir: Path) -> tuple[dict, list[dict]]:
          f"algo.num_evals={args.evals // devices}", f"run_dir={run_dir}", *args.set]
   print(f"== {devices} device(s): {' '.join(cmd[1:])}", flush=True)
   t0 = time.perf_counter()
-  proc = subprocess.run(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True, check=False)
+  # Its stdout is echoed line by line as it comes (a run may take minutes) and kept to read the device count.
+  lines = []
+  with subprocess.Popen(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True) as proc:
+    for line in proc.stdout:
+      print(line, end="", flush=True)
+      lines.append(line)
   wall = time.perf_counter() - t0
-  print(proc.stdout, end="", flush=True)
-  found = re.search(r"on (\d+) device\(s\)", proc.stdout)
+  found = re.search(r"on (\d+) device\(s\)", "".join(lines))
   if proc.returncode != 0 or found is None:
     raise SystemExit(f"error: train.py on {devices} device(s) failed (exit {proc.returncode}); see its output above")
   if int(found.group(1)) != devices:  # e.g. fewer GPUs than asked for: CUDA_VISIBLE_DEVICES cannot add any
@@ -171,6 +175,11 @@ def main(argv: list[str]) -> int:
   root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
   if root.exists() and not root.is_dir():
     p.error(f"--run-root {root} is a file, not a directory")
+  cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+  if args.cpu and args.env != "consensus" and max(args.devices) > 1 and max(args.devices) >= cores:
+    # train.py refuses these too (ppo_run.sharding_for), but only after the runs with fewer devices
+    p.error(f"--cpu: {max(args.devices)} forced devices on {cores} cores can hang in jaxlib's batched LAPACK "
+            f"(MJX's solver, every env but consensus); use fewer devices than cores, or --env consensus")
   root.mkdir(parents=True, exist_ok=True)
 
   info = {"device": gpus[0] if gpus else "cpu", "python": platform.python_version(), "versions": library_versions()}
