@@ -63,3 +63,13 @@ def redeliver_swallowed_ctrl_c() -> None:
     previous(unraisable)
 
   sys.unraisablehook = hook
+
+
+def run_command(main, *args) -> None:
+  """The `if __name__ == "__main__":` of a command-line tool whose `main(*args)` returns its exit code,
+  130 once Ctrl-C stopped it with what it keeps already written: that exit skips the teardown."""
+  redeliver_swallowed_ctrl_c()
+  code = main(*args)
+  if code == 130:
+    exit_skipping_teardown(code)
+  sys.exit(code)

@@ -43,7 +43,7 @@ import numpy as np
 
 from mjx_graphrl.config import build_config, check, parse_assignments
 from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
-from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
+from mjx_graphrl.interrupt import run_command
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 # The policy an env trains by default (configs/env/*.yaml), for --untrained without --policy.
@@ -517,8 +517,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-  redeliver_swallowed_ctrl_c()
-  code = main()
-  if code == 130:  # nothing was being saved: leave without a teardown that can crash after Ctrl-C
-    exit_skipping_teardown(code)
-  sys.exit(code)
+  run_command(main)

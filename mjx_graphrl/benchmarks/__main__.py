@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
+from mjx_graphrl.interrupt import run_command
 
 # name -> (module with a `main(argv)`, what it measures: --help's list, without importing the modules).
 BENCHMARKS = {
@@ -48,8 +48,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-  redeliver_swallowed_ctrl_c()
-  code = main(sys.argv[1:])
-  if code == 130:  # every finished row is written already
-    exit_skipping_teardown(code)
-  sys.exit(code)
+  run_command(main, sys.argv[1:])

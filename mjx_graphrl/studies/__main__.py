@@ -10,7 +10,7 @@ import sys
 
 from mjx_graphrl.config import parse_assignments
 from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
-from mjx_graphrl.interrupt import exit_skipping_teardown, redeliver_swallowed_ctrl_c
+from mjx_graphrl.interrupt import run_command
 from mjx_graphrl.studies import SCALES, STUDIES
 
 # Flags that only one study reads (comma-separated lists; --transfers' items are SOURCE:TARGET).
@@ -73,8 +73,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-  redeliver_swallowed_ctrl_c()
-  code = main()
-  if code == 130:  # runs save their own checkpoints, so nothing is left to write
-    exit_skipping_teardown(code)
-  sys.exit(code)
+  run_command(main)
