@@ -8,6 +8,7 @@ import math
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from conftest import ROOT, cpu_subprocess_env
@@ -213,6 +214,33 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):
   assert err.strip().splitlines()[-1].startswith("interrupted: the JSON rows printed above are kept"), err[-2000:]
   rows = [json.loads(line) for line in out.read_text().splitlines()]
   assert [r["num_envs"] for r in rows] == [4] and json.loads(first) == rows[0]
+
+
+def test_scaling_ctrl_c_lets_the_run_in_flight_save_its_checkpoint_and_stops(tmp_path):
+  """SIGINT to the benchmark alone, once train.py has a checkpoint: train.py (in a session of its own)
+  is passed one Ctrl-C, saves after its chunk, and is waited for; the 2-device run never starts."""
+  import re
+
+  root = tmp_path / "runs"
+  proc = subprocess.Popen(
+    [sys.executable, "-m", "mjx_graphrl.benchmarks", "scaling", "--cpu", "--devices", "1", "2", "--env", "consensus",
+     "--policy", "gcn", "--envs-per-device", "8", "--timesteps", str(80 * 20000), "--evals", "100",
+     "--run-root", str(root), "--set", *SCALING_SET],
+    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=cpu_subprocess_env())
+  ckpts = root / "devices1" / "checkpoints"
+  deadline = time.monotonic() + 240
+  while proc.poll() is None and time.monotonic() < deadline and not (
+      ckpts.is_dir() and any(c.name.isdigit() for c in ckpts.iterdir())):
+    time.sleep(0.2)
+  proc.send_signal(signal.SIGINT)
+  out, err = proc.communicate(timeout=120)
+  assert proc.returncode == 130, err[-2000:]
+  assert "Traceback" not in err
+  assert err.strip().splitlines()[-1].startswith("interrupted: the JSON rows printed above are kept")
+  saved = re.search(r"interrupted: saved a checkpoint at update (\d+)", out)  # train.py's line, echoed
+  assert saved and "interrupted: consensus gcn" in out, out[-2000:]
+  assert saved.group(1) in {c.name for c in ckpts.iterdir()}
+  assert not (root / "devices2").exists()
 
 
 def test_help_lists_every_benchmark_with_what_it_measures(capsys):

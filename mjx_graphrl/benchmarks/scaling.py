@@ -23,6 +23,7 @@ import math
 import os
 import platform
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -94,10 +95,27 @@ def run_one(devices: int, args, run_dir: Path) -> tuple[dict, list[dict]]:
   t0 = time.perf_counter()
   # Its stdout is echoed line by line as it comes (a run may take minutes) and kept to read the device count.
   lines = []
-  with subprocess.Popen(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True) as proc:
+
+  def echo():
     for line in proc.stdout:
       print(line, end="", flush=True)
       lines.append(line)
+
+  # In a session of its own, train.py gets Ctrl-C from here alone, also where the terminal or a
+  # `timeout` signals the whole process group: once, so that it stops after the chunk in flight and
+  # saves a checkpoint (echoed before this process says it was interrupted), and again at a second Ctrl-C.
+  with subprocess.Popen(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True,
+                        start_new_session=True) as proc:
+    try:
+      echo()
+    except KeyboardInterrupt:
+      proc.send_signal(signal.SIGINT)
+      try:
+        echo()
+        proc.wait()
+      except KeyboardInterrupt:
+        proc.send_signal(signal.SIGINT)
+      raise
   wall = time.perf_counter() - t0
   found = re.search(r"on (\d+) device\(s\)", "".join(lines))
   if proc.returncode != 0 or found is None:
