@@ -5,13 +5,17 @@ the project: a batched Cholesky of [n, 42, 42] sharded over 2 forced CPU devices
   timeout 60 python docs/benchmarks/cpu_lapack_hang.py 32 3000   # ran (3 of 3 at 20000 steps too, as did n = 2 to 24)
 
 On a 2-core machine both of XLA's CPU pool threads end up in lapack_spotrf's ParallelBatchMap, each
-waiting for the parts of its batch that it queued on that same pool.
+waiting for the parts of its batch that it queued on that same pool. A third argument sets the number
+of forced devices (default 2; the hang needs at least as many as cores), e.g. on 16 cores:
+
+  timeout 60 python docs/benchmarks/cpu_lapack_hang.py 1024 2000 16
 """
 
 import os
 import sys
 
-os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+devices = int(sys.argv[3]) if len(sys.argv) > 3 else 2
+os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
 os.environ["JAX_PLATFORMS"] = "cpu"
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -19,9 +23,9 @@ from jax.sharding import NamedSharding  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
 
 n, iters = int(sys.argv[1]), int(sys.argv[2])
-sharding = NamedSharding(jax.make_mesh((2,), ("d",)), P("d"))
+sharding = NamedSharding(jax.make_mesh((devices,), ("d",)), P("d"))
 a = jax.random.normal(jax.random.PRNGKey(0), (n, 42, 42))
 a = jax.device_put(a @ jnp.swapaxes(a, -1, -2) + 42 * jnp.eye(42), sharding)
 loop = jax.jit(lambda a: jax.lax.fori_loop(0, iters, lambda i, x: x + 1e-3 * jnp.linalg.cholesky(x), a),
                in_shardings=sharding, out_shardings=sharding)
-print(n, float(loop(a).sum()), flush=True)
+print(n, devices, jax.__version__, float(loop(a).sum()), flush=True)

@@ -69,6 +69,9 @@ run_part() {
         tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints --exclude=policy -C /tmp/studies $STUDY
         (cd /tmp/studies && find $STUDY -type d -name policy | tar czf $OUT/study_${STUDY}_policy.tgz -T -)
         ls -la $OUT/study_$STUDY*.tgz ;;
+    lapack) # does this jaxlib's batched Cholesky hang on as many forced CPU devices as cores (it did on
+        # 0.10.2, 2 cores: docs/benchmarks.md, "Several GPUs of one host")? Two tries of 40 s.
+        c=$(nproc); for t in 1 2; do timeout 40 python3 docs/benchmarks/cpu_lapack_hang.py $((64 * c)) 2000 $c; echo "cores $c try $t rc $?"; done ;;
     *) echo "unknown part $1" ;;
   esac
 }
