@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -217,8 +218,8 @@ def test_ctrl_c_keeps_the_finished_rows_and_exits_130_with_one_line(tmp_path):
 
 
 def test_scaling_ctrl_c_lets_the_run_in_flight_save_its_checkpoint_and_stops(tmp_path):
-  """SIGINT to the benchmark alone, once train.py has a checkpoint: train.py (in a session of its own)
-  is passed one Ctrl-C, saves after its chunk, and is waited for; the 2-device run never starts."""
+  """Ctrl-C at a terminal (SIGINT to the process group) once train.py has a checkpoint: train.py saves
+  after its chunk and is waited for, its lines echoed; the 2-device run never starts."""
   import re
 
   root = tmp_path / "runs"
@@ -226,13 +227,14 @@ def test_scaling_ctrl_c_lets_the_run_in_flight_save_its_checkpoint_and_stops(tmp
     [sys.executable, "-m", "mjx_graphrl.benchmarks", "scaling", "--cpu", "--devices", "1", "2", "--env", "consensus",
      "--policy", "gcn", "--envs-per-device", "8", "--timesteps", str(80 * 20000), "--evals", "100",
      "--run-root", str(root), "--set", *SCALING_SET],
-    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=cpu_subprocess_env())
+    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=cpu_subprocess_env(),
+    start_new_session=True)  # a process group of its own, as a terminal gives a command
   ckpts = root / "devices1" / "checkpoints"
   deadline = time.monotonic() + 240
   while proc.poll() is None and time.monotonic() < deadline and not (
       ckpts.is_dir() and any(c.name.isdigit() for c in ckpts.iterdir())):
     time.sleep(0.2)
-  proc.send_signal(signal.SIGINT)
+  os.killpg(proc.pid, signal.SIGINT)
   out, err = proc.communicate(timeout=120)
   assert proc.returncode == 130, err[-2000:]
   assert "Traceback" not in err

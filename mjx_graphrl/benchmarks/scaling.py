@@ -23,7 +23,6 @@ import math
 import os
 import platform
 import re
-import signal
 import statistics
 import subprocess
 import sys
@@ -101,20 +100,18 @@ def run_one(devices: int, args, run_dir: Path) -> tuple[dict, list[dict]]:
       print(line, end="", flush=True)
       lines.append(line)
 
-  # In a session of its own, train.py gets Ctrl-C from here alone, also where the terminal or a
-  # `timeout` signals the whole process group: once, so that it stops after the chunk in flight and
-  # saves a checkpoint (echoed before this process says it was interrupted), and again at a second Ctrl-C.
-  with subprocess.Popen(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True,
-                        start_new_session=True) as proc:
+  with subprocess.Popen(cmd, env=child_env(devices, args.cpu), stdout=subprocess.PIPE, text=True) as proc:
     try:
       echo()
     except KeyboardInterrupt:
-      proc.send_signal(signal.SIGINT)
+      # Ctrl-C at a terminal (or from `timeout`) reaches the whole process group, train.py too: it stops
+      # after its chunk in flight and saves a checkpoint, echoed before this process says it was
+      # interrupted. A second Ctrl-C kills it, as a SIGINT sent to this process alone needs.
       try:
         echo()
         proc.wait()
       except KeyboardInterrupt:
-        proc.send_signal(signal.SIGINT)
+        proc.kill()
       raise
   wall = time.perf_counter() - t0
   found = re.search(r"on (\d+) device\(s\)", "".join(lines))
