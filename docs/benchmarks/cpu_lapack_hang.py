@@ -6,7 +6,7 @@ the project: a batched Cholesky of [n, 42, 42] sharded over 2 forced CPU devices
 
 On a 2-core machine both of XLA's CPU pool threads end up in lapack_spotrf's ParallelBatchMap, each
 waiting for the parts of its batch that it queued on that same pool. A third argument sets the number
-of forced devices (default 2; the hang needs at least as many as cores), e.g. on 16 cores:
+of forced devices (default 2; it hung only with as many as cores), e.g. on 16 cores:
 
   timeout 60 python docs/benchmarks/cpu_lapack_hang.py 1024 2000 16
 """
