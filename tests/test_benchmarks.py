@@ -185,8 +185,6 @@ def test_scaling_rejects_bad_input_before_training(tmp_path):
 
 def test_scaling_refuses_creatures_on_as_many_forced_devices_as_cores_before_the_first_run(tmp_path, capsys):
   """train.py would refuse the last run only (ppo_run.sharding_for), after the 1-device run's whole budget."""
-  import os
-
   from mjx_graphrl.benchmarks.scaling import main
 
   n = max(2, len(os.sched_getaffinity(0)))

@@ -42,6 +42,10 @@ def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
 # batch over XLA's CPU thread pool, one thread per core, and wait for the parts: when every thread
 # already runs a device's program (forced CPU devices >= cores), nobody may be left to run the parts,
 # and the run hangs. Seen on 2 devices and 2 cores with 32 and with 16 creatures per device.
+def forced_cpu_devices_can_hang(devices: int) -> tuple[bool, int]:
+  """(whether `devices` CPU devices on this host can hang a MuJoCo env, the host's core count)."""
+  cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()  # (macOS: no affinity)
+  return 1 < devices and cores <= devices, cores
 
 
 def sharding_for(config: PPOConfig, env=None):
@@ -51,8 +55,8 @@ def sharding_for(config: PPOConfig, env=None):
   if config.num_seeds > 1 and jax.device_count() > 1:
     raise ConfigError("ppo: num_seeds > 1 runs on one device; use num_seeds=1 to shard envs over devices")
   devices = jax.local_device_count()
-  cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()  # (macOS: no affinity)
-  if 1 < devices and cores <= devices and jax.default_backend() == "cpu" and _runs_mujoco(env):
+  can_hang, cores = forced_cpu_devices_can_hang(devices)
+  if can_hang and jax.default_backend() == "cpu" and _runs_mujoco(env):
     raise ConfigError(
       f"ppo: {devices} CPU devices on {cores} cores can hang in jaxlib's batched LAPACK (MJX's solver); force "
       "fewer devices than cores (--xla_force_host_platform_device_count in XLA_FLAGS), or use GPUs")

@@ -190,11 +190,13 @@ def main(argv: list[str]) -> int:
   root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
   if root.exists() and not root.is_dir():
     p.error(f"--run-root {root} is a file, not a directory")
-  cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-  if args.cpu and args.env != "consensus" and max(args.devices) > 1 and max(args.devices) >= cores:
-    # train.py refuses these too (ppo_run.sharding_for), but only after the runs with fewer devices
-    p.error(f"--cpu: {max(args.devices)} forced devices on {cores} cores can hang in jaxlib's batched LAPACK "
-            f"(MJX's solver, every env but consensus); use fewer devices than cores, or --env consensus")
+  if args.cpu and args.env != "consensus":
+    from mjx_graphrl.algos.ppo_run import forced_cpu_devices_can_hang  # (here: it imports the envs and policies)
+
+    can_hang, cores = forced_cpu_devices_can_hang(max(args.devices))
+    if can_hang:  # train.py refuses these too (ppo_run.sharding_for), but only after the runs with fewer devices
+      p.error(f"--cpu: {max(args.devices)} forced devices on {cores} cores can hang in jaxlib's batched LAPACK "
+              f"(MJX's solver, every env but consensus); use fewer devices than cores, or --env consensus")
   root.mkdir(parents=True, exist_ok=True)
 
   info = {"device": gpus[0] if gpus else "cpu", "python": platform.python_version(), "versions": library_versions()}
