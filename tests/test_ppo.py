@@ -70,6 +70,25 @@ def test_tanh_normal_log_prob_is_the_change_of_variables():
     float(jnp.sum(jnorm.logpdf(raw, mean, jnp.exp(log_std)))), rel=1e-5)
 
 
+def test_tanh_entropy_bonus_reaches_the_mean_through_a_reparameterized_sample():
+  mean, log_std = jnp.array([1.5, -0.3]), jnp.array([0.5, 0.5])
+  eps = jax.random.normal(jax.random.PRNGKey(0), (4096, 2))
+  raw = mean + jnp.exp(log_std) * eps  # the stored raw actions
+
+  def bonus(m, s):
+    return jnp.mean(losses.entropy(m, s, raw, True))
+
+  def reparameterized(m, s):  # Normal entropy + log-det of tanh at m + std * eps, eps held fixed
+    return jnp.mean(jnp.sum(s + 0.5 * np.log(2 * np.pi * np.e)) + losses.tanh_log_det(m + jnp.exp(s) * eps))
+
+  assert float(bonus(mean, log_std)) == pytest.approx(float(reparameterized(mean, log_std)), rel=1e-5)
+  got, want = jax.grad(bonus, (0, 1))(mean, log_std), jax.grad(reparameterized, (0, 1))(mean, log_std)
+  for g, w in zip(got, want):
+    np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-4, atol=1e-6)
+  # the bonus pulls each mean towards 0, out of tanh's flat tails (a stored-action log-det would not move it)
+  assert float(got[0][0]) < -0.1 and float(got[0][1]) > 0.01
+
+
 def probe_fns(env, policy_name, updates, **overrides):
   cfg = PPOConfig(**{**PROBE, **overrides, "total_timesteps": updates * 64 * 4})
   policy = make_policy(policy_name, env, **({"hidden_size": 16} if policy_name != "mlp" else {}))

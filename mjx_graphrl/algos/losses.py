@@ -27,11 +27,20 @@ def log_prob(raw: jax.Array, mean: jax.Array, log_std: jax.Array, squash: bool) 
   return logp - tanh_log_det(raw) if squash else logp
 
 
-def entropy(log_std: jax.Array, raw: jax.Array, squash: bool) -> jax.Array:
+def entropy(mean: jax.Array, log_std: jax.Array, raw: jax.Array, squash: bool) -> jax.Array:
   """Entropy of the Normal; for tanh-squashed actions plus the log-det of the squash at the sampled
-  raw action, a one-sample estimate as Brax uses. [..., A] -> [...]."""
+  raw action, a one-sample estimate as Brax uses. [..., A] -> [...].
+
+  The sample is reparameterized, u = mean + std * eps with eps = (raw - mean) / std held constant, so
+  its value is the log-det at `raw` while its gradient reaches the mean and std (as Brax's fresh
+  reparameterized sample does): the bonus then pulls actions out of tanh's flat tails and keeps the
+  std from growing where squashing makes it useless."""
   ent = jnp.sum(log_std + 0.5 * _LOG_2PI_E, axis=-1)
-  return ent + tanh_log_det(raw) if squash else ent
+  if not squash:
+    return ent
+  std = jnp.exp(log_std)
+  eps = jax.lax.stop_gradient((raw - mean) / std)
+  return ent + tanh_log_det(mean + std * eps)
 
 
 def postprocess(raw: jax.Array, squash: bool) -> jax.Array:

@@ -243,7 +243,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     tr, h0, adv, targets = batch
     out = sequence_outputs(params, stats, tr.obs, h0, tr.done)
     new_logp = losses.log_prob(tr.raw_action, out.mean, out.log_std, squash)
-    ent = losses.entropy(out.log_std, tr.raw_action, squash)
+    ent = losses.entropy(out.mean, out.log_std, tr.raw_action, squash)
     return losses.ppo_objective(new_logp, tr.log_prob, adv, out.value, tr.value, targets, ent,
                                 clip_eps=cfg.clip_eps, clip_value=cfg.clip_value, vf_coef=cfg.vf_coef,
                                 ent_coef=cfg.ent_coef, normalize_advantages=cfg.normalize_advantages)
