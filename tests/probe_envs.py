@@ -20,9 +20,10 @@ class CueProbe(Env):
   `length` steps per episode. With `memory=True` the cue is visible only at the first step (then the
   obs is 0), so only a policy with memory can keep acting on it: the best memoryless return is
   about -0.25 * 2 * (length - 1), while a recurrent policy reaches about 0.
+  `nan_reward`: True makes every reward NaN; a float p makes each step's reward NaN with probability p.
   """
 
-  def __init__(self, length: int = 1, memory: bool = False, nan_reward: bool = False):
+  def __init__(self, length: int = 1, memory: bool = False, nan_reward: bool | float = False):
     self.length, self.memory, self.nan_reward = length, memory, nan_reward
     self.graph = jraph.GraphsTuple(nodes=None, edges=None, senders=np.array([0, 1]), receivers=np.array([1, 0]),
                                    n_node=np.array([2]), n_edge=np.array([2]), globals=None)
@@ -51,8 +52,11 @@ class CueProbe(Env):
   def step(self, state, action):
     cue, steps = state.pipeline_state, state.info["steps"] + 1
     reward = -jnp.sum((action - 0.5 * cue) ** 2)
-    if self.nan_reward:
+    if self.nan_reward is True:
       reward = reward * jnp.nan
+    elif self.nan_reward:
+      bad = jax.random.bernoulli(jax.random.fold_in(state.info["rng"], steps), self.nan_reward)
+      reward = jnp.where(bad, jnp.nan, reward)
     done = (steps >= self.length).astype(jnp.float32)
     info = {**state.info, "steps": steps}
     return state.replace(obs=self._obs(cue, steps), reward=reward, done=done, info=info)

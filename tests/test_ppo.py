@@ -169,6 +169,17 @@ def test_non_finite_updates_are_skipped():
   assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
 
 
+def test_a_skipped_minibatch_leaves_the_update_metrics_finite():
+  env = CueProbe(length=1, nan_reward=0.004)  # a few NaN rewards: some minibatches skipped, not all
+  state, metrics, _ = train_probe(env, "mlp", updates=6)
+  skipped = np.diff(np.asarray(metrics["skipped_updates"]), prepend=0)
+  partly = (skipped > 0) & (np.asarray(metrics["epochs_run"]) > 0)
+  assert partly.any(), (skipped, metrics["epochs_run"])
+  for k in ("loss", "policy_loss", "value_loss", "entropy", "approx_kl"):
+    assert np.isfinite(np.asarray(metrics[k])[partly]).all(), (k, metrics[k])
+  assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
+
+
 def test_target_kl_stops_the_epochs_early():
   env = CueProbe(length=1)
   _, free, _ = train_probe(env, "mlp", updates=3)

@@ -287,7 +287,8 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     new = PPOState(params, opt_state, stats, shard(env_state), shard(hidden), shard(ep_return), key,
                    state.update + 1, state.skipped + skipped)
     applied = m.pop("applied")
-    metrics = {k: jnp.sum(v * applied) / jnp.maximum(jnp.sum(applied), 1.0) for k, v in m.items()}
+    # where(), not a product: a skipped minibatch's NaN loss would make NaN * 0 = NaN of every average.
+    metrics = {k: jnp.sum(jnp.where(applied > 0, v, 0.0)) / jnp.maximum(jnp.sum(applied), 1.0) for k, v in m.items()}
     metrics.update({
       "update": new.update,
       "episode_return": jnp.where(ret_count > 0, ret_sum / jnp.maximum(ret_count, 1.0), jnp.nan),
