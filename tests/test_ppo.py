@@ -180,6 +180,15 @@ def test_a_skipped_minibatch_leaves_the_update_metrics_finite():
   assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
 
 
+def test_annealed_learning_rate_counts_scheduled_steps_not_applied_ones():
+  env = CueProbe(length=1)
+  updates, per_update = 4, PROBE["update_epochs"] * PROBE["num_minibatches"]
+  _, m, _ = train_probe(env, "mlp", updates=updates, anneal_lr=True, target_kl=1e-9)
+  assert np.all(np.asarray(m["epochs_run"])[1:] < PROBE["update_epochs"])  # most steps were KL-stopped
+  expected = PROBE["learning_rate"] * (1 - np.arange(updates) * per_update / (updates * per_update))
+  np.testing.assert_allclose(np.asarray(m["learning_rate"]), expected, rtol=1e-6)
+
+
 def test_target_kl_stops_the_epochs_early():
   env = CueProbe(length=1)
   _, free, _ = train_probe(env, "mlp", updates=3)

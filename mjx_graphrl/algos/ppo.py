@@ -171,8 +171,10 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
   num_sequences = num_envs * unrolls
   minibatch = num_sequences // cfg.num_minibatches
   total_grad_steps = cfg.num_updates * cfg.update_epochs * cfg.num_minibatches
-  lr = (optax.linear_schedule(cfg.learning_rate, 0.0, total_grad_steps) if cfg.anneal_lr else cfg.learning_rate)
-  optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr))
+  # Annealing counts every scheduled gradient step, applied or not: optax's own schedule counts only
+  # the steps applied, so skipped and KL-stopped ones would leave the rate too high at the end.
+  lr_at = optax.linear_schedule(cfg.learning_rate, 0.0, total_grad_steps) if cfg.anneal_lr else None
+  optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(1.0 if lr_at else cfg.learning_rate))
   batched_apply = jax.vmap(policy.apply, in_axes=(None, 0, 0))
 
   def normalized(stats, obs):
@@ -248,10 +250,12 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
                                 clip_eps=cfg.clip_eps, clip_value=cfg.clip_value, vf_coef=cfg.vf_coef,
                                 ent_coef=cfg.ent_coef, normalize_advantages=cfg.normalize_advantages)
 
-  def sgd_step(stats, carry, batch):
+  def sgd_step(stats, carry, batch, step):
     params, opt_state, stop, skipped = carry
     (loss, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, stats, batch)
     updates, new_opt = optimizer.update(grads, opt_state, params)
+    if lr_at:  # adam(1.0) scaled by the rate of this step (adam is linear in its rate)
+      updates = jax.tree_util.tree_map(lambda u: lr_at(step) * u, updates)
     finite = jnp.isfinite(loss) & _tree_all_finite(grads)
     if cfg.target_kl > 0:  # early stop, kept jittable: every later step of this update is masked
       stop = stop | (metrics["approx_kl"] > 1.5 * cfg.target_kl)
@@ -275,14 +279,19 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     data = (jax.tree_util.tree_map(to_seq, tr), jax.tree_util.tree_map(
       lambda x: x.reshape(num_sequences, *x.shape[2:]), h0), to_seq(unflat(adv)), to_seq(unflat(targets)))
 
-    def epoch(carry, k):
+    first_step = state.update * (cfg.update_epochs * cfg.num_minibatches)  # gradient steps scheduled so far
+
+    def epoch(carry, xs):
+      k, e = xs
       perm = jax.random.permutation(k, num_sequences)
       batches = jax.tree_util.tree_map(
         lambda x: x[perm].reshape(cfg.num_minibatches, minibatch, *x.shape[1:]), data)
-      return jax.lax.scan(lambda c, b: sgd_step(state.obs_stats, c, b), carry, batches)
+      steps = first_step + e * cfg.num_minibatches + jnp.arange(cfg.num_minibatches)
+      return jax.lax.scan(lambda c, b: sgd_step(state.obs_stats, c, *b), carry, (batches, steps))
 
     carry = (state.params, state.opt_state, jnp.array(False), jnp.zeros((), jnp.int32))
-    (params, opt_state, _, skipped), m = jax.lax.scan(epoch, carry, jax.random.split(k_perm, cfg.update_epochs))
+    (params, opt_state, _, skipped), m = jax.lax.scan(
+      epoch, carry, (jax.random.split(k_perm, cfg.update_epochs), jnp.arange(cfg.update_epochs)))
     stats = norm.update_stats(state.obs_stats, tr.obs) if cfg.normalize_observations else state.obs_stats
     new = PPOState(params, opt_state, stats, shard(env_state), shard(hidden), shard(ep_return), key,
                    state.update + 1, state.skipped + skipped)
@@ -294,6 +303,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
       "episode_return": jnp.where(ret_count > 0, ret_sum / jnp.maximum(ret_count, 1.0), jnp.nan),
       "episodes": ret_count, "reward": jnp.mean(tr.reward) / cfg.reward_scaling,
       "epochs_run": jnp.sum(applied) / cfg.num_minibatches, "skipped_updates": new.skipped,
+      "learning_rate": lr_at(first_step) if lr_at else jnp.asarray(cfg.learning_rate, jnp.float32),
     })
     return new, metrics
 
