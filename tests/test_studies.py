@@ -131,6 +131,8 @@ def test_bad_names_exit_2():
                         (["transfer", "--transfers", "legged6:legged6"], "error: transfer: 'legged6:legged6' is not"),
                         (["locomotion", "--policies", "gcn"],
                          "error: --policies applies to the transfer study only, not 'locomotion'"),
+                        (["consensus", "--ppo-set", "distribution=tanh_normal"],
+                         "error: consensus study: PPO's distribution must stay 'normal'"),
                         (["locomotion", "--scale", "full", "--ppo-set", "num_envs=3"],
                          "error: ppo: num_envs * num_unrolls = 48 sequences do not split into num_minibatches = 32")):
     result = subprocess.run([sys.executable, "-m", "mjx_graphrl.studies", *args], capture_output=True, text=True,

@@ -27,6 +27,7 @@ from mjx_graphrl.algos.evaluate import rollout
 from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
 from mjx_graphrl.algos.ppo import PPOConfig
 from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies import make_policy
 from mjx_graphrl.studies import common
 
@@ -69,7 +70,11 @@ def settings(scale: str, seeds: int | None = None, timesteps: int | None = None,
     grid = tuple((t, n) for n in (20, 50, 100) for t in ("complete", "cycle", "line", "random", "disk"))
     s = ConsensusSettings(5, imitation, ppo, grid, 64, 2000)
   seeds = seeds or s.seeds
-  return dataclasses.replace(s, seeds=seeds, ppo=common.override_ppo(s.ppo, seeds, timesteps, ppo_set))
+  ppo = common.override_ppo(s.ppo, seeds, timesteps, ppo_set)
+  if ppo.distribution != "normal":  # evaluate_grid acts with every controller's raw mean, as imitation learns it
+    raise ConfigError(f"consensus study: PPO's distribution must stay 'normal' (its mean is compared as the action "
+                      f"with imitation's), got --ppo-set distribution={ppo.distribution}")
+  return dataclasses.replace(s, seeds=seeds, ppo=ppo)
 
 
 def train_imitation(config: ImitationConfig, seeds: int, seed: int, chunk: int):
