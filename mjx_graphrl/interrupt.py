@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 
 class StopRequest:
@@ -35,6 +36,21 @@ class StopRequest:
   def __exit__(self, *exc) -> None:
     if self._previous is not None:
       signal.signal(signal.SIGINT, self._previous)
+
+
+def wait_ready(tree, poll_s: float = 0.005):
+  """Wait until every jax array in `tree` is computed, in short sleeps rather than one blocking call
+  into XLA, and return `tree`. Python runs signal handlers only between its own steps: while the main
+  thread sat in a device_get for a minutes-long jitted chunk, Ctrl-C was neither acknowledged nor,
+  pressed again, able to abort until the chunk ended."""
+  import jax
+
+  pending = [x for x in jax.tree_util.tree_leaves(tree) if isinstance(x, jax.Array)]
+  while pending:
+    pending = [x for x in pending if not x.is_ready()]
+    if pending:
+      time.sleep(poll_s)
+  return tree
 
 
 def exit_skipping_teardown(code: int) -> None:

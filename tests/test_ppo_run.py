@@ -107,6 +107,40 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
   assert int(rows[-1]["update"]) == saved[-1]
 
 
+def test_ctrl_c_is_answered_while_a_jitted_chunk_computes_and_a_second_one_aborts():
+  """The training loop waits with interrupt.wait_ready: SIGINT's handler runs while the chunk still
+  computes, and a second SIGINT raises KeyboardInterrupt at once. A blocking device_get of a result
+  that depends on the chunk (the evaluation's, as the loop reads it) held both off until the chunk
+  ended (jax 0.10.2, CPU)."""
+  import threading
+
+  import jax
+  import jax.numpy as jnp
+
+  from mjx_graphrl.interrupt import StopRequest, wait_ready
+
+  chunk = jax.jit(lambda x: jax.lax.fori_loop(0, 3000, lambda i, v: jnp.sin(v @ v.T), x))  # ~1.5 s here
+  evaluate = jax.jit(lambda x: {"eval_return": x.sum()})
+  x = jnp.full((300, 300), 0.01)
+  chunk_exe, eval_exe = chunk.lower(x).compile(), evaluate.lower(x).compile()  # compiled ahead, as the loop's
+  ready_when_handled = []
+
+  class Recording(StopRequest):
+    def _handle(self, signum, frame):
+      ready_when_handled.append(state.is_ready())
+      super()._handle(signum, frame)
+
+  with Recording() as stop:
+    state = chunk_exe(x)  # dispatched; computes for a while
+    ev = eval_exe(state)
+    for delay in (0.2, 0.4):
+      threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt):
+      wait_ready(ev)
+  assert stop.requested and ready_when_handled == [False, False], ready_when_handled
+  assert bool(jnp.isfinite(wait_ready(ev)["eval_return"]))  # and it still finishes, once waited for
+
+
 TWO_DEVICE_SCRIPT = textwrap.dedent("""
   import json, jax
   from mjx_graphrl.envs import make_env

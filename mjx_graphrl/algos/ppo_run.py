@@ -20,7 +20,7 @@ from mjx_graphrl import checkpoint, multihost
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
 from mjx_graphrl.envs import env_label, make_env
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.interrupt import StopRequest
+from mjx_graphrl.interrupt import StopRequest, wait_ready
 from mjx_graphrl.logger import CsvLogger, drop_rows_after
 from mjx_graphrl.policies import make_policy
 
@@ -137,8 +137,8 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
-        state, metrics = chunk_exe[bound - done_updates].result()(state)
-        ev = multihost.to_host(eval_exe.result()(state, eval_keys))
+        state, metrics = wait_ready(chunk_exe[bound - done_updates].result()(state))  # Ctrl-C answered meanwhile
+        ev = multihost.to_host(wait_ready(eval_exe.result()(state, eval_keys)))
         metrics = multihost.to_host(metrics)
         chunk_s = time.perf_counter() - t_chunk
         rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
