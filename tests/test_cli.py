@@ -63,6 +63,7 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
 
 @pytest.mark.parametrize("arg,expected", [
   ("env.num_robots=1", "error: consensus: num_robots must be an integer >= 2, got 1"),
+  ("env=ant policy=recgcn", "error: policy=recgcn needs a graph observation, and env 'ant' has a flat one only"),
   ("env.topology=star", "error: consensus: unknown topology 'star'; valid choices: complete, cycle"),
   ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),
   ("algo=ppo run_dir=x distributed.enabled=true distributed.num_processes=2",

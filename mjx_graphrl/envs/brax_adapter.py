@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +39,9 @@ class BraxEnv(Env):
     with contextlib.redirect_stdout(io.StringIO()):  # mjx's "Failed to import warp" notice
       from brax import envs as brax_envs
     self.config = config
-    self.env = brax_envs.get_environment(config.name, backend=config.backend)
+    with warnings.catch_warnings():  # Brax's "not actively being maintained" notice, at every env made
+      warnings.filterwarnings("ignore", message="Brax System, piplines and environments are not actively")
+      self.env = brax_envs.get_environment(config.name, backend=config.backend)
     self.episode_length = config.episode_length
 
   @property

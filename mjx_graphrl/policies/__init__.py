@@ -26,6 +26,10 @@ def make_policy(name: str, env, precision: str = "float32", **overrides) -> Poli
   if name not in POLICIES:
     raise ConfigError(f"unknown policy '{name}'; valid choices: {', '.join(policy_names())}")
   precision = check_precision(precision)
+  if name in ("gcn", "recgcn") and not hasattr(env, "actuator_nodes"):  # Brax's envs: a flat obs, no graph
+    env_name = getattr(getattr(env, "config", None), "name", type(env).__name__)
+    raise ConfigError(f"policy={name} needs a graph observation, and env '{env_name}' has a flat one only; "
+                      "use policy=mlp, or a creature (legged6, legged10, legged18, ...)")
   module, factory = POLICIES[name]
   return with_precision(getattr(importlib.import_module(module), factory)(env, **overrides), precision)
 
