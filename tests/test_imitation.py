@@ -134,3 +134,18 @@ def test_checkpoint_round_trip(tmp_path):
   _, m_a = update(state)
   _, m_b = update(restored)
   assert float(m_a["loss"]) == float(m_b["loss"])
+
+
+def test_a_flat_mlp_is_evaluated_only_at_the_size_it_was_trained_on(tmp_path, capsys):
+  """The mlp's input layer is sized for N robots: the run evaluates it at that N, says so, and finishes
+  (it used to train, then crash evaluating N=20)."""
+  import csv
+
+  from mjx_graphrl.algos.imitation_run import run_imitation
+
+  config = ImitationConfig(**{**SMALL, "num_iterations": 2, "eval_sizes": (6, 20), "eval_topologies": ("complete",),
+                              "eval_envs": 2, "eval_steps": 10})
+  result = run_imitation(tmp_path, 0, "consensus", {"num_robots": 6}, "mlp", {}, config)
+  assert "note: mlp reads the flat state of N=6 robots, so it is evaluated at N=6 only" in capsys.readouterr().out
+  assert [r["N"] for r in result["rows"]] == [6]
+  assert [r["N"] for r in csv.DictReader((tmp_path / "eval.csv").open())] == ["6"]

@@ -32,6 +32,11 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   env = make_env(env_name, **env_overrides)
   policy = make_policy(policy_name, env, **policy_overrides)
   init, update, _ = make_imitation(config, env, policy)
+  eval_sizes = list(config.eval_sizes)
+  if policy_name == "mlp" and eval_sizes != [env.num_robots]:  # its input layer is sized for this N
+    print(f"note: mlp reads the flat state of N={env.num_robots} robots, so it is evaluated at N={env.num_robots} "
+          f"only, not at N in {eval_sizes} (a graph policy runs on any N)", flush=True)
+    eval_sizes = [env.num_robots]
 
   def chunk(state, length: int):
     return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
@@ -68,9 +73,9 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
                       run_dir / "loss.png", "imitation loss (MSE to expert)", log=True)
   base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
   print(f"evaluating expert vs {policy_name} (trained on N={env.num_robots}) on {len(config.eval_topologies)} "
-        f"topologies x N in {list(config.eval_sizes)} ...", flush=True)
+        f"topologies x N in {eval_sizes} ...", flush=True)
   rows, curves = consensus_evaluation(base_env, policy_name, policy_overrides, state.params,
-                                      config.eval_topologies, config.eval_sizes, config.eval_envs,
+                                      config.eval_topologies, eval_sizes, config.eval_envs,
                                       config.eval_steps, jax.random.PRNGKey(seed + 1))
   table = format_consensus_table(rows)
   (run_dir / "eval.md").write_text(table + "\n")
