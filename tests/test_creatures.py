@@ -40,7 +40,8 @@ def test_cli_writes_the_generator_output(tmp_path):
   out = tmp_path / "c.xml"
   cmd = [sys.executable, "-m", "mjx_graphrl.envs.creatures", "--legs", "8", "--joints-per-leg", "3",
          "--torso-joints", "--out", str(out)]
-  subprocess.run(cmd, check=True, cwd=ROOT)
+  ran = subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True)
+  assert ran.stdout == f"wrote {out}: 8 legs x 3 joints = 24 actuators\n"
   assert out.read_text() == creature_xml(CreatureSpec(num_legs=8, joints_per_leg=3, torso_joints=True))
   bad = subprocess.run(cmd[:4] + ["7"], check=False, cwd=ROOT, capture_output=True, text=True)
   assert bad.returncode == 2 and "even integer >= 4" in bad.stderr

@@ -231,6 +231,8 @@ def main(argv: list[str]) -> int:
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(xml)
+    print(f"wrote {path}: {spec.num_legs} legs x {spec.joints_per_leg} joints = "
+          f"{spec.num_legs * spec.joints_per_leg} actuators")
   else:
     sys.stdout.write(xml)
   return 0

@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
                           description=importlib.import_module("mjx_graphrl.studies").__doc__,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
-  parser.add_argument("--scale", default="small", help="small (CPU, minutes) or full (GPU, the issue's budget)")
+  parser.add_argument("--scale", default="small",
+                      help="small (CPU, minutes; the default) or full (GPU, the issue's budget)")
   parser.add_argument("--out", default="results", help="results directory; the study writes <out>/<name>/")
   parser.add_argument("--seeds", type=int, default=None, help="override the scale's number of seeds")
   parser.add_argument("--timesteps", type=int, default=None, help="override the scale's PPO env steps per run")
