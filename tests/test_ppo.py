@@ -195,6 +195,9 @@ def test_target_kl_stops_the_epochs_early():
   _, stopped, _ = train_probe(env, "mlp", updates=3, target_kl=1e-9, learning_rate=1e-2)
   assert np.all(np.asarray(free["epochs_run"]) == PROBE["update_epochs"])
   assert np.all(np.asarray(stopped["epochs_run"])[1:] < PROBE["update_epochs"])
+  # the logged KL counts the minibatch that tripped the stop: above half the threshold (the first
+  # minibatch of an update has KL 0: it replays the rollout's own params)
+  assert np.all(np.asarray(stopped["approx_kl"])[1:] > 0.5 * 1.5 * 1e-9), stopped["approx_kl"]
 
 
 @pytest.mark.parametrize("overrides,fragment", [

@@ -257,12 +257,15 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     if lr_at:  # adam(1.0) scaled by the rate of this step (adam is linear in its rate)
       updates = jax.tree_util.tree_map(lambda u: lr_at(step) * u, updates)
     finite = jnp.isfinite(loss) & _tree_all_finite(grads)
+    # Logged: every finite minibatch before the stop, the one whose KL tripped it included (leaving it
+    # out would keep the logged approx_kl below the threshold whenever the stop fires).
+    logged = finite & ~stop
     if cfg.target_kl > 0:  # early stop, kept jittable: every later step of this update is masked
       stop = stop | (metrics["approx_kl"] > 1.5 * cfg.target_kl)
     apply = finite & ~stop
     pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(apply, a, b), new, old)  # noqa: E731
     params, opt_state = pick(optax.apply_updates(params, updates), params), pick(new_opt, opt_state)
-    metrics = {**metrics, "loss": loss, "applied": apply.astype(jnp.float32)}
+    metrics = {**metrics, "loss": loss, "applied": apply.astype(jnp.float32), "logged": logged.astype(jnp.float32)}
     return (params, opt_state, stop, skipped + (~finite).astype(jnp.int32)), metrics
 
   def update(state: PPOState):
@@ -295,9 +298,9 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     stats = norm.update_stats(state.obs_stats, tr.obs) if cfg.normalize_observations else state.obs_stats
     new = PPOState(params, opt_state, stats, shard(env_state), shard(hidden), shard(ep_return), key,
                    state.update + 1, state.skipped + skipped)
-    applied = m.pop("applied")
+    applied, logged = m.pop("applied"), m.pop("logged")
     # where(), not a product: a skipped minibatch's NaN loss would make NaN * 0 = NaN of every average.
-    metrics = {k: jnp.sum(jnp.where(applied > 0, v, 0.0)) / jnp.maximum(jnp.sum(applied), 1.0) for k, v in m.items()}
+    metrics = {k: jnp.sum(jnp.where(logged > 0, v, 0.0)) / jnp.maximum(jnp.sum(logged), 1.0) for k, v in m.items()}
     metrics.update({
       "update": new.update,
       "episode_return": jnp.where(ret_count > 0, ret_sum / jnp.maximum(ret_count, 1.0), jnp.nan),
