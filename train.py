@@ -242,6 +242,10 @@ def check_resume(run: Path, raw: dict) -> None:
     more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
     raise ConfigError(f"resume: {run} was trained with other settings ({shown}{more}); give the overrides "
                       f"it was started with (its config.yaml has them all)")
+  steps = "algo.total_timesteps"
+  if str(now.get("algo.anneal_lr")).lower() == "true" and str(saved.get(steps)) != str(now.get(steps)):
+    print(f"note: algo.anneal_lr: the learning rate now decays to 0 over {steps}={now.get(steps)}, not the "
+          f"{saved.get(steps)} this run started with, so it steps up or down where the run resumes", flush=True)
 
 
 if __name__ == "__main__":

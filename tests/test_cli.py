@@ -112,6 +112,22 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
 
 
+def test_resuming_an_annealed_run_with_another_length_says_the_rate_changes(tmp_path, capsys):
+  train_py = load_train_py()
+  run = tmp_path / "run"
+  run.mkdir()
+  raw = {"algo": {"name": "ppo", "anneal_lr": True, "total_timesteps": 1000}, "seed": 0}
+  (run / "config.yaml").write_text("algo:\n  name: ppo\n  anneal_lr: true\n  total_timesteps: 1000\nseed: 0\n")
+  train_py.check_resume(run, raw)
+  assert capsys.readouterr().out == ""  # the same length: nothing to say
+  train_py.check_resume(run, {**raw, "algo": {**raw["algo"], "total_timesteps": 3000}})
+  assert "note: algo.anneal_lr: the learning rate now decays to 0 over algo.total_timesteps=3000, not the 1000" in (
+    capsys.readouterr().out)
+  from mjx_graphrl import ConfigError
+  with pytest.raises(ConfigError, match="algo.anneal_lr: True there, False here"):
+    train_py.check_resume(run, {**raw, "algo": {**raw["algo"], "anneal_lr": False}})
+
+
 def test_seed_from_an_environment_variable_is_an_integer(tmp_path):
   """${oc.env:...} always resolves to a string: a string of digits is a seed (job arrays set seeds so)."""
   import os
