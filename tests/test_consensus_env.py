@@ -163,6 +163,24 @@ def test_non_finite_action_ends_the_episode_and_auto_reset_recovers():
   assert np.all(np.isfinite(np.asarray(nxt.pipeline_state.positions)))
   assert np.all(np.isfinite(np.asarray(nxt.reward)))
   assert int(nxt.info["steps"][0]) == 0 and int(nxt.info["steps"][1]) == 1
+  # Without the reset: the blow-up scores as staying at the initial disagreement for the whole rest of
+  # the episode (not 0, which beats every finite reward), and its disagreement reads as that, not as 0.
+  bare = make_env("consensus", num_robots=5)
+  blown = jax.jit(jax.vmap(bare.step))(jax.vmap(bare.reset)(jax.random.split(jax.random.PRNGKey(0), 2)), actions)
+  init = np.asarray(s.info["init_disagreement"])
+  assert float(blown.reward[0]) == pytest.approx(-init[0] * bare.config.episode_length, rel=1e-6)
+  assert float(blown.metrics["disagreement"][0]) == pytest.approx(init[0], rel=1e-6)
+
+
+def test_a_topology_named_twice_still_follows_the_robots():
+  env = make_env("consensus", num_robots=6, topology=("complete", "disk", "disk"))
+  s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 24))
+  nxt = jax.jit(jax.vmap(env.step))(s, jax.random.normal(jax.random.PRNGKey(2), (24, 12)))
+  drawn = np.asarray(s.pipeline_state.topology)
+  assert set(drawn) == {0, 1, 2}
+  for i in np.flatnonzero(drawn > 0):  # both "disk" entries: the graph rebuilt from the new positions
+    expected = topo.disk(nxt.pipeline_state.positions[i], env.config.comm_radius)
+    np.testing.assert_array_equal(np.asarray(nxt.pipeline_state.adjacency[i]), np.asarray(expected))
 
 
 @pytest.mark.parametrize("overrides,fragment", [

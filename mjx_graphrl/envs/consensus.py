@@ -203,7 +203,8 @@ class ConsensusEnv(Env):
     return adjacency
 
   def _is_disk(self, topology: jax.Array) -> jax.Array:
-    return topology == (self._names.index("disk") if self._has_disk else -1)
+    # A mask, not names.index: a topology list may name "disk" more than once (to draw it more often).
+    return jnp.asarray([name == "disk" for name in self._names])[topology]
 
   def _labels(self, adjacency: jax.Array) -> jax.Array:
     if self._connected:
@@ -275,11 +276,16 @@ class ConsensusEnv(Env):
     prev = state.info["consensus_time"]
     consensus_time = jnp.where((prev < 0) & reached, steps * cfg.dt, prev)
     finite = jnp.all(jnp.isfinite(positions))
-    reward = jnp.where(finite, -dis - cfg.control_cost * control, 0.0)
+    init = state.info["init_disagreement"]
+    # A swarm that blew up scores as if it stayed at its initial disagreement for the rest of the
+    # episode: a reward of 0 there (every other reward is <= 0) would make blowing up the best ending,
+    # and a disagreement of 0 (nan_to_num's) would read as perfect consensus.
+    reward = jnp.where(finite, -dis - cfg.control_cost * control, -init * (cfg.episode_length - steps + 1))
+    dis = jnp.where(finite, dis, init)
     timeout = steps >= cfg.episode_length
     done = (timeout | ~finite).astype(jnp.float32)
     metrics = {
-      "disagreement": jnp.nan_to_num(dis), "d": jnp.nan_to_num(seed_stop_quantity(positions)),
+      "disagreement": dis, "d": jnp.nan_to_num(seed_stop_quantity(positions)),
       "consensus_time": consensus_time, "control": jnp.nan_to_num(control),
     }
     # truncation: the episode hit its time limit (not a failure), so RL bootstraps its value.
