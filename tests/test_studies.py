@@ -270,6 +270,28 @@ def test_consensus_target_is_judged_where_the_expert_reaches_consensus():
   assert target_verdict([cell("line", 0.0, float("nan"), 0.0)]).startswith("not evaluated")
 
 
+def test_mean_ci_is_the_student_t_interval_of_the_mean_over_seeds():
+  from mjx_graphrl.studies.common import mean_ci
+
+  # seeds 1, 2, 3 (and a NaN seed left out): mean 2, sd 1, t_{0.975, 2} = 4.302653 (tables)
+  mean, low, high = mean_ci(np.array([[1.0, 2.0, 3.0, np.nan], [5.0, np.nan, np.nan, np.nan]]))
+  half = 4.302653 / np.sqrt(3)
+  np.testing.assert_allclose([mean[0], low[0], high[0]], [2.0, 2.0 - half, 2.0 + half], rtol=1e-6)
+  assert mean[1] == 5.0 and np.isnan(low[1]) and np.isnan(high[1])  # one seed: no interval
+  mean, low, high = mean_ci(np.array([0.0, 4.0]), level=0.9)  # sd 2.828, t_{0.95, 1} = 6.313752
+  np.testing.assert_allclose([low, high], [2.0 - 6.313752 * 2.0, 2.0 + 6.313752 * 2.0], rtol=1e-6)
+
+
+def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():
+  from mjx_graphrl.studies.consensus import ratio_per_seed
+
+  expert = np.array([1.0, 2.0, 4.0, -1.0])  # episode 3: the expert never reached consensus
+  policy = np.array([[2.0, 2.0, -1.0, 3.0],   # seed 0: ratios 2, 1 (episode 2 unreached, 3 unjudged)
+                     [-1.0, -1.0, -1.0, 1.0]])  # seed 1: no episode both reached
+  r = ratio_per_seed(expert, policy)
+  assert r[0] == pytest.approx(1.5) and np.isnan(r[1])  # a mean of ratios (a ratio of means: 4/3)
+
+
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
 
 
