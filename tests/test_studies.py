@@ -292,6 +292,25 @@ def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():
   assert r[0] == pytest.approx(1.5) and np.isnan(r[1])  # a mean of ratios (a ratio of means: 4/3)
 
 
+def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, monkeypatch):
+  """A NaN ratio (no episode reached) used to be drawn as a zero-height bar, the best-looking ratio."""
+  from mjx_graphrl.studies import common
+  from mjx_graphrl.studies import consensus as study
+
+  figs = []
+  monkeypatch.setattr(common, "save", lambda fig, path: figs.append(fig))
+  timed = {"ratio": 1.2, "ratio_low": 1.0, "ratio_high": 1.4}
+  untimed = {"ratio": None, "ratio_low": None, "ratio_high": None}  # as results.json stores NaN
+  cells = [{"topology": "complete", "N": 6, **{m: timed for m in study.METHODS}},
+           {"topology": "line", "N": 100, **{m: (untimed if m == "ppo" else timed) for m in study.METHODS}}]
+  study.plot_generalization({"cells": cells}, tmp_path / "g.png")
+  ax = figs[0].axes[0]
+  heights = sorted(round(c.get_height(), 6) for bars in ax.containers if hasattr(bars, "patches")
+                   for c in bars.patches)
+  assert heights == [1.2] * (2 * len(study.METHODS) - 1)
+  assert [t.get_text() for t in ax.texts] == ["none reached"]
+
+
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
 
 

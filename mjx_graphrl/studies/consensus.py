@@ -208,7 +208,9 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       cell[m] = {"reached": reached, "reached_per_seed": np.mean(ct > 0, axis=1), "ratio_per_seed": ratio,
                  "ratio": mean, "ratio_low": low, "ratio_high": high,
                  "final_disagreement": float(np.mean(g["policy"][i * k:(i + 1) * k, -1]))}
-      row.append(f"{common.format_ci(mean, low, high)} ({reached:.0%})")
+      judged = int(np.sum(np.isfinite(ratio)))  # seeds with an episode both reached: what the mean is over
+      row.append(f"{common.format_ci(mean, low, high)} ({reached:.0%}" + (f"; {judged} of {k} seeds)" if judged < k
+                                                                          else ")"))
     results["cells"].append(cell)
     rows.append(row)
 
@@ -223,7 +225,9 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         f"Every cell: {s.eval_envs} episodes of {s.eval_steps} steps from the same initial positions and graphs "
         "for the expert and every controller. Expert: mean consensus time [s] (fraction of episodes that "
         "reached consensus). Methods: consensus time / the expert's on the same episode, mean over seeds "
-        "[95% Student-t CI] (fraction of episodes that reached consensus)."), "",
+        "[95% Student-t CI] (fraction of episodes that reached consensus; where fewer than all, the seeds "
+        "with an episode that both reached, which the mean is over). Only episodes that both the expert "
+        "and the controller brought to consensus are timed, so read a ratio with its fraction."), "",
         common.markdown_table(["topology", "N", "seen in training", "expert time [s]",
                                *[f"{m} time / expert" for m in METHODS]], rows), "",
         f"Target (within {TARGET_RATIO}x the expert on unseen N = 100 graphs): {verdict}.", "",
@@ -250,21 +254,7 @@ def _figures(out: Path, grid: dict, k: int, losses: dict, results: dict) -> None
   axes[0].legend(fontsize=7)
   common.save(fig, out / "consensus_curves.png")
 
-  cells = results["cells"]
-  fig, (ax,) = common.figure(1, size=(max(5.0, 0.9 * len(cells)), 3.6))
-  x = np.arange(len(cells))
-  for i, m in enumerate(METHODS):
-    mean = np.array([c[m]["ratio"] for c in cells])
-    err = np.array([[mu - c[m]["ratio_low"], c[m]["ratio_high"] - mu] for mu, c in zip(mean, cells)]).T
-    ax.bar(x + (i - 1) * 0.27, np.nan_to_num(mean), 0.27, yerr=np.nan_to_num(err), capsize=2, label=m)
-  ax.axhline(1.0, color="k", lw=0.8)
-  ax.axhline(TARGET_RATIO, color="r", lw=0.8, ls="--", label=f"{TARGET_RATIO}x expert")
-  ax.set_xticks(x, [f"{c['topology']}\nN={c['N']}" for c in cells], fontsize=7)
-  ax.set_ylabel("consensus time / expert")
-  ax.set_title("trained on N = 6: consensus time relative to the expert", fontsize=10)
-  ax.legend(fontsize=7)
-  ax.grid(True, axis="y", alpha=0.3)
-  common.save(fig, out / "generalization.png")
+  plot_generalization(results, out / "generalization.png")
 
   fig, (ax,) = common.figure(1)
   for i, (mode, loss) in enumerate(losses.items()):
@@ -279,3 +269,28 @@ def _figures(out: Path, grid: dict, k: int, losses: dict, results: dict) -> None
   ax.grid(True, which="both", alpha=0.3)
   ax.legend(fontsize=7)
   common.save(fig, out / "imitation_loss.png")
+
+
+def plot_generalization(results: dict, path: Path) -> None:
+  """Bars of each method's consensus time / the expert's per cell, with their intervals; a cell where
+  no episode was timed gets no bar (not a zero-height one, which would read as the best ratio)."""
+  cells = results["cells"]
+  fig, (ax,) = common.figure(1, size=(max(5.0, 0.9 * len(cells)), 3.6))
+  x = np.arange(len(cells))
+  for i, m in enumerate(METHODS):
+    mean, low, high = (np.array([np.nan if c[m][key] is None else c[m][key] for c in cells], np.float64)
+                       for key in ("ratio", "ratio_low", "ratio_high"))  # None: a NaN read back from results.json
+    err = np.stack([mean - low, high - mean])
+    at = x + (i - 1) * 0.27
+    timed = np.isfinite(mean)
+    ax.bar(at[timed], mean[timed], 0.27, yerr=np.nan_to_num(err[:, timed]), capsize=2, color=f"C{i}", label=m)
+    for xi in at[~timed]:
+      ax.text(xi, 0.05, "none reached", rotation=90, fontsize=5, color=f"C{i}", ha="center", va="bottom")
+  ax.axhline(1.0, color="k", lw=0.8)
+  ax.axhline(TARGET_RATIO, color="r", lw=0.8, ls="--", label=f"{TARGET_RATIO}x expert")
+  ax.set_xticks(x, [f"{c['topology']}\nN={c['N']}" for c in cells], fontsize=7)
+  ax.set_ylabel("consensus time / expert")
+  ax.set_title("trained on N = 6: consensus time relative to the expert", fontsize=10)
+  ax.legend(fontsize=7)
+  ax.grid(True, axis="y", alpha=0.3)
+  common.save(fig, path)
