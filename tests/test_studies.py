@@ -65,7 +65,7 @@ def test_claim_verdict():
   assert claim_verdict(b, a) == "does not hold (the reverse is significant)"
   wide = np.array([0.0, 6.0, 12.0])  # mean 6, interval wider than the gap to b's mean 2
   assert claim_verdict(wide, b) == "not significant (intervals overlap)"
-  assert claim_verdict(b, wide) == "does not hold (means in the other order; intervals overlap)"
+  assert claim_verdict(b, wide) == "not supported (means in the other order; intervals overlap)"
   assert claim_verdict(np.array([np.nan, 1.0]), b) == "no finite returns"
 
 
@@ -280,6 +280,17 @@ def test_mean_ci_is_the_student_t_interval_of_the_mean_over_seeds():
   assert mean[1] == 5.0 and np.isnan(low[1]) and np.isnan(high[1])  # one seed: no interval
   mean, low, high = mean_ci(np.array([0.0, 4.0]), level=0.9)  # sd 2.828, t_{0.95, 1} = 6.313752
   np.testing.assert_allclose([low, high], [2.0 - 6.313752 * 2.0, 2.0 + 6.313752 * 2.0], rtol=1e-6)
+
+
+def test_ratio_ci_brackets_the_ratio_of_means_and_needs_a_positive_denominator():
+  from mjx_graphrl.studies.common import ratio_ci
+
+  zero, scratch = np.array([90.0, 100.0, 110.0]), np.array([190.0, 200.0, 210.0])
+  low, high = ratio_ci(zero, scratch)
+  assert 0.4 < low < 0.5 < high < 0.6  # the ratio of means is 0.5; resamples span 90/210 .. 110/190
+  assert ratio_ci(zero, scratch) == (low, high)  # seeded: the same interval each time
+  assert ratio_ci(zero, -scratch) == (pytest.approx(np.nan, nan_ok=True),) * 2  # no positive denominator
+  assert np.isnan(ratio_ci(zero[:1], scratch)[0])
 
 
 def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():

@@ -133,19 +133,23 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       scratch_len = common.final_eval_length(runs[(target, policy)].run_dir)
       on_source = curves[(source, policy)][1][-1]
       z, sc, src = common.mean_ci(zero), common.mean_ci(scratch), common.mean_ci(on_source)
-      ratio = float(z[0] / sc[0]) if sc[0] != 0 else float("nan")
+      # Only against a positive from-scratch mean: below 0, a worse zero-shot return gives a larger ratio.
+      ratio = float(z[0] / sc[0]) if sc[0] > 0 else float("nan")
+      ratio_low, ratio_high = common.ratio_ci(zero, scratch)
       # A creature that only stays upright earns healthy_reward per step: what is left is walking.
       bonus = target_env.config.healthy_reward
       above = (float(z[0] - bonus * zero_len.mean()), float(sc[0] - bonus * scratch_len))
       results["transfers"].append({
         "policy": policy, "source": source, "target": target, "zero_shot": zero, "scratch": scratch,
         "source_return": on_source, "zero_shot_ci": z, "scratch_ci": sc, "source_ci": src, "ratio": ratio,
+        "ratio_ci": [ratio_low, ratio_high],
         "meets_target": bool(ratio >= TARGET_RATIO) if target == "legged18" else None,
         "zero_shot_length": zero_len, "scratch_length": scratch_len, "healthy_reward": bonus,
         "above_healthy": {"zero_shot": above[0], "scratch": above[1]}})
       mark = ("yes" if ratio >= TARGET_RATIO else "no") if target == "legged18" else ""
       rows.append([policy, source, target, common.format_ci(*src), common.format_ci(*z), common.format_ci(*sc),
-                   f"{ratio:.0%}" if np.isfinite(ratio) else "-", mark,
+                   (f"{ratio:.0%}" + (f" [{ratio_low:.0%}, {ratio_high:.0%}]" if np.isfinite(ratio_low) else ""))
+                   if np.isfinite(ratio) else "-", mark,
                    f"{zero_len.mean():.0f} / {scratch_len:.0f}", f"{above[0]:.3g} / {above[1]:.3g}"])
 
   # Bars: zero-shot vs scratch per transfer, with the intervals.
@@ -171,7 +175,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   md = [f"# Zero-shot size transfer, scale `{scale}`", "",
         *common.overrides_note(seeds, timesteps, ppo_set, policies=policies, transfers=transfers),
         (f"PPO, {budget}, for every run (sources and from-scratch targets alike). Returns: mean over seeds of "
-        "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean. "
+        "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean "
+        "(only where that is positive) [95% bootstrap interval, seeds resampled]. "
         f"Target: >= {TARGET_RATIO:.0%} of the from-scratch return on legged18."), "",
         common.markdown_table(["policy", "trained on", "tested on", "return on source", "zero-shot on target",
                                "from scratch on target", "ratio", f">= {TARGET_RATIO:.0%} on legged18",
