@@ -5,9 +5,11 @@ Every (creature, policy) is one PPO run of all seeds at once (`algo.num_seeds`, 
 deterministic evaluations give return curves (mean over seeds, 95% Student-t band) and the final return
 with its interval. The table then says, for each of the seed's claims, whether it holds here: a claim
 "A beats B" holds where A's final mean is higher and the two intervals do not overlap, is "not
-significant" where the means order as claimed but the intervals overlap, and does not hold otherwise
-(the verdict says whether the reverse order is significant). Episode lengths and the return above the
-healthy bonus tell a creature that walks from one that only stands.
+significant" where the means order as claimed but the intervals overlap, is "not supported" where they
+order the other way but overlap (a tie, which does not refute an "A >= B" claim), and does not hold
+only where the reverse order is significant. Non-overlap of two 95% intervals is stricter than a 5%
+two-sample test, so "not significant" is the usual verdict at a few seeds. Episode lengths and the
+return above the healthy bonus tell a creature that walks from one that only stands.
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ def claim_verdict(winner: np.ndarray, loser: np.ndarray) -> str:
     return "holds" if _separated(winner, loser) else "not significant (intervals overlap)"
   if _separated(loser, winner):
     return "does not hold (the reverse is significant)"
-  return "does not hold (means in the other order; intervals overlap)"
+  return "not supported (means in the other order; intervals overlap)"
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
