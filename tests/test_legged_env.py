@@ -136,6 +136,12 @@ def test_forward_push_gives_positive_forward_reward(randomized):
   backward = step(_with_qvel(states, 0, -2.0), zero)
   assert bool(jnp.all(pushed.metrics["reward/forward"] > 0.5))
   assert bool(jnp.all(backward.metrics["reward/forward"] < -0.5))
+  # The torso's displacement over the whole env step (frame_skip physics steps), at most the push's 2 m/s
+  cfg = env.config
+  dx = pushed.pipeline_state.qpos[:, 0] - states.pipeline_state.qpos[:, 0]
+  np.testing.assert_allclose(pushed.metrics["reward/forward"],
+                             cfg.forward_reward_weight * dx / (cfg.timestep * cfg.frame_skip), rtol=1e-4, atol=1e-5)
+  assert bool(jnp.all(pushed.metrics["reward/forward"] < 2.0 * cfg.forward_reward_weight))
   assert bool(jnp.all(pushed.done == 0.0)) and bool(jnp.all(pushed.info["steps"] == 1))
   terms = sum(pushed.metrics[f"reward/{t}"] for t in REWARD_TERMS)
   np.testing.assert_allclose(pushed.reward, terms, rtol=1e-6)
