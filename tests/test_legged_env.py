@@ -158,6 +158,10 @@ def test_nan_state_ends_episode_and_auto_resets(randomized):
   # The blown-up env restarted (finite obs and state, step count 0); the other one goes on.
   assert bool(jnp.all(jnp.isfinite(out.obs["state"]))) and bool(jnp.all(jnp.isfinite(out.pipeline_state.qpos)))
   np.testing.assert_array_equal(out.info["steps"], [0, 1])
+  # Domain randomization is drawn per episode: the restarted env has new scales, the other keeps its own.
+  for key in ("mass_scale", "friction_scale"):
+    before, after = np.asarray(bad.info[key]), np.asarray(out.info[key])
+    assert not np.allclose(after[0], before[0]) and np.array_equal(after[1], before[1]), key
   assert set(out.info) == set(states.info)
 
 
