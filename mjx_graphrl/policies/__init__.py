@@ -15,6 +15,10 @@ POLICIES: dict[str, tuple[str, str]] = {
   "recgcn": ("mjx_graphrl.policies.recgcn", "make_recgcn_policy"),
 }
 
+# The policies that read the graph observation; their parameters run on any graph size (mlp's are tied
+# to one obs_dim, and `consensus` needs the swarm itself).
+GRAPH_POLICIES = ("gcn", "recgcn")
+
 
 def policy_names() -> list[str]:
   return sorted(POLICIES)
@@ -26,7 +30,7 @@ def make_policy(name: str, env, precision: str = "float32", **overrides) -> Poli
   if name not in POLICIES:
     raise ConfigError(f"unknown policy '{name}'; valid choices: {', '.join(policy_names())}")
   precision = check_precision(precision)
-  if name in ("gcn", "recgcn") and not hasattr(env, "actuator_nodes"):  # Brax's envs: a flat obs, no graph
+  if name in GRAPH_POLICIES and not hasattr(env, "actuator_nodes"):  # Brax's envs: a flat obs, no graph
     env_name = getattr(getattr(env, "config", None), "name", type(env).__name__)
     raise ConfigError(f"policy={name} needs a graph observation, and env '{env_name}' has a flat one only; "
                       "use policy=mlp, or a creature (legged6, legged10, legged18, ...)")
@@ -34,4 +38,5 @@ def make_policy(name: str, env, precision: str = "float32", **overrides) -> Poli
   return with_precision(getattr(importlib.import_module(module), factory)(env, **overrides), precision)
 
 
-__all__ = ["POLICIES", "PRECISIONS", "Policy", "PolicyOutput", "make_policy", "policy_names", "reset_hidden"]
+__all__ = ["GRAPH_POLICIES", "POLICIES", "PRECISIONS", "Policy", "PolicyOutput", "make_policy", "policy_names",
+           "reset_hidden"]

@@ -22,11 +22,10 @@ from mjx_graphrl.algos.ppo import PPOConfig, PPOState, make_train
 from mjx_graphrl.algos.ppo_run import latest_policy, load_policy, seed_keys
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.policies import make_policy
+from mjx_graphrl.policies import GRAPH_POLICIES, make_policy
 from mjx_graphrl.studies import common
 
 TARGET_RATIO = 0.5
-GRAPH_POLICIES = ("gcn", "recgcn")  # mlp's parameters are tied to one creature's size
 CREATURES = ("legged6", "legged10", "legged18")
 
 
