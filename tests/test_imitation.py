@@ -39,6 +39,7 @@ def test_learned_policy_reaches_consensus_like_the_expert(mode, policy_name):
     assert row["expert_reached"] == 1.0, row
     assert row["policy_reached"] == 1.0, row
     assert row["policy_consensus_time"] <= 1.25 * row["expert_consensus_time"], row
+    assert 0 < row["time_ratio"] <= 1.25, row  # the same, episode by episode
 
 
 def test_same_seed_same_metrics_and_vmap_over_seeds():
@@ -149,3 +150,17 @@ def test_a_flat_mlp_is_evaluated_only_at_the_size_it_was_trained_on(tmp_path, ca
   assert "note: mlp reads the flat state of N=6 robots, so it is evaluated at N=6 only" in capsys.readouterr().out
   assert [r["N"] for r in result["rows"]] == [6]
   assert [r["N"] for r in csv.DictReader((tmp_path / "eval.csv").open())] == ["6"]
+
+
+def test_consensus_table_shows_the_paired_ratio_and_dashes_for_none():
+  from mjx_graphrl.algos.evaluate import format_consensus_table
+
+  base = {"topology": "line", "N": 6, "expert_consensus_time": 2.0, "expert_reached": 1.0,
+          "expert_final_disagreement": 0.01, "policy_final_disagreement": 0.02}
+  # The policy's mean time (1.0, over the half it reached) looks faster than the expert's; paired, it is slower.
+  faster = {**base, "policy_consensus_time": 1.0, "policy_reached": 0.5, "time_ratio": 1.5}
+  never = {**base, "N": 20, "policy_consensus_time": float("nan"), "policy_reached": 0.0, "time_ratio": float("nan")}
+  lines = format_consensus_table([faster, never]).splitlines()
+  assert "episodes both reached" in lines[0] and lines[0].count("|") == lines[2].count("|")
+  assert lines[2].split("|")[3:6] == [" 2.00 (100%) ", " 1.00 (50%) ", " 1.50 "]
+  assert lines[3].split("|")[4:6] == [" - ", " - "]

@@ -294,13 +294,14 @@ def test_ratio_ci_brackets_the_ratio_of_means_and_needs_a_positive_denominator()
 
 
 def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():
-  from mjx_graphrl.studies.consensus import ratio_per_seed
+  from mjx_graphrl.algos.evaluate import paired_time_ratio
 
   expert = np.array([1.0, 2.0, 4.0, -1.0])  # episode 3: the expert never reached consensus
   policy = np.array([[2.0, 2.0, -1.0, 3.0],   # seed 0: ratios 2, 1 (episode 2 unreached, 3 unjudged)
                      [-1.0, -1.0, -1.0, 1.0]])  # seed 1: no episode both reached
-  r = ratio_per_seed(expert, policy)
+  r = paired_time_ratio(expert, policy)
   assert r[0] == pytest.approx(1.5) and np.isnan(r[1])  # a mean of ratios (a ratio of means: 4/3)
+  assert paired_time_ratio(expert, policy[0]) == pytest.approx(1.5)  # one policy: [B] -> scalar
 
 
 def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, monkeypatch):

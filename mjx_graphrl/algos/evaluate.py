@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -48,6 +49,20 @@ def _summary(consensus_time: np.ndarray) -> tuple[float, float]:
   return mean, float(reached.mean())
 
 
+def paired_time_ratio(expert_ct: np.ndarray, policy_ct: np.ndarray) -> np.ndarray:
+  """Mean over episodes of policy / expert consensus time, over the episodes where both reached it.
+
+  expert_ct [B], policy_ct [..., B] (-1 = not reached; same initial states episode by episode) -> [...],
+  NaN where no episode was reached by both. Pairing matters: each side's mean over its own reached
+  episodes compares different episodes when one reaches consensus more often.
+  """
+  both = (expert_ct > 0) & (policy_ct > 0)
+  r = np.where(both, policy_ct / np.where(expert_ct > 0, expert_ct, 1.0), np.nan)
+  with warnings.catch_warnings():
+    warnings.simplefilter("ignore", RuntimeWarning)  # no such episode: NaN
+    return np.nanmean(r, axis=-1)
+
+
 def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy_overrides: dict[str, Any],
                          params, topologies, sizes, num_envs: int, steps: int, key: jax.Array):
   """Expert and policy on every (topology, N): the same initial states and graphs for both.
@@ -70,10 +85,11 @@ def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy
       expert, learned = jax.device_get(jax.jit(both)(key))
       e_time, e_frac = _summary(expert["consensus_time"][-1])
       p_time, p_frac = _summary(learned["consensus_time"][-1])
+      ratio = paired_time_ratio(expert["consensus_time"][-1], learned["consensus_time"][-1])
       rows.append({
         "topology": topology, "N": n,
         "expert_consensus_time": e_time, "policy_consensus_time": p_time,
-        "expert_reached": e_frac, "policy_reached": p_frac,
+        "expert_reached": e_frac, "policy_reached": p_frac, "time_ratio": float(ratio),
         "expert_final_disagreement": float(expert["disagreement"][-1].mean()),
         "policy_final_disagreement": float(learned["disagreement"][-1].mean()),
       })
@@ -85,14 +101,16 @@ def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy
 
 
 def format_consensus_table(rows: list[dict]) -> str:
-  """Markdown table: times in seconds ('-' where no episode reached consensus in the horizon)."""
+  """Markdown table: times in seconds ('-' where no episode reached consensus in the horizon); the
+  ratio is paired (paired_time_ratio), the two times are each over their own reached episodes."""
   def t(value, frac):
     return "-" if math.isnan(value) else f"{value:.2f} ({frac:.0%})"
   header = ("| topology | N | expert consensus time [s] (reached) | policy consensus time [s] (reached) "
-            "| expert final disagreement | policy final disagreement |")
-  lines = [header, "|---|---|---|---|---|---|"]
+            "| policy / expert time (episodes both reached) | expert final disagreement | policy final disagreement |")
+  lines = [header, "|---|---|---|---|---|---|---|"]
   for r in rows:
+    ratio = "-" if math.isnan(r["time_ratio"]) else f"{r['time_ratio']:.2f}"
     lines.append(f"| {r['topology']} | {r['N']} | {t(r['expert_consensus_time'], r['expert_reached'])} "
-                 f"| {t(r['policy_consensus_time'], r['policy_reached'])} "
+                 f"| {t(r['policy_consensus_time'], r['policy_reached'])} | {ratio} "
                  f"| {r['expert_final_disagreement']:.2e} | {r['policy_final_disagreement']:.2e} |")
   return "\n".join(lines)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from pathlib import Path
 
 import jax
@@ -23,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_graphrl.algos import normalization as norm
-from mjx_graphrl.algos.evaluate import rollout
+from mjx_graphrl.algos.evaluate import paired_time_ratio, rollout
 from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
 from mjx_graphrl.algos.ppo import PPOConfig
 from mjx_graphrl.envs import make_env
@@ -154,16 +153,6 @@ def target_verdict(cells: list[dict]) -> str:
   return f"{verdict} ({where}" + (f"; the expert never reaches consensus on {', '.join(skipped)})" if skipped else ")")
 
 
-def ratio_per_seed(expert_ct: np.ndarray, policy_ct: np.ndarray) -> np.ndarray:
-  """Mean over episodes of policy / expert consensus time [S], over episodes where both reached it
-  (NaN for a seed with none)."""
-  both = (expert_ct[None] > 0) & (policy_ct > 0)
-  r = np.where(both, policy_ct / np.where(expert_ct[None] > 0, expert_ct[None], 1.0), np.nan)
-  with np.errstate(invalid="ignore"), warnings.catch_warnings():
-    warnings.simplefilter("ignore", RuntimeWarning)  # seeds with no such episode: NaN
-    return np.where(both.any(axis=1), np.nanmean(np.where(both, r, np.nan), axis=1), np.nan)
-
-
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
         ppo_set: dict | None = None) -> dict:
   """Train DAgger, BC and PPO (all seeds), evaluate on the grid and write consensus.md, results.json,
@@ -202,7 +191,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
            "-" if math.isnan(cell["expert_time"]) else f"{cell['expert_time']:.2f} ({cell['expert_reached']:.0%})"]
     for i, m in enumerate(METHODS):
       ct = g["policy_ct"][i * k:(i + 1) * k]
-      ratio = ratio_per_seed(g["expert_ct"], ct)
+      ratio = paired_time_ratio(g["expert_ct"], ct)  # [S]
       mean, low, high = common.mean_ci(ratio)
       reached = float(np.mean(ct > 0))
       cell[m] = {"reached": reached, "reached_per_seed": np.mean(ct > 0, axis=1), "ratio_per_seed": ratio,
