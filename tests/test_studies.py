@@ -365,3 +365,19 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   assert f"reusing {full} (complete)" in capsys.readouterr().out and not (full / "checkpoints").exists()
   train(tmp_path / "full")
   assert "reusing" not in capsys.readouterr().out and (full / "checkpoints" / "4").is_dir()
+
+
+def test_eval_curve_keeps_an_evaluation_where_one_seed_is_not_finite(tmp_path):
+  """The mean over seeds is NaN there; the evaluation used to be dropped for every seed."""
+  from mjx_graphrl.studies.common import eval_curve, mean_ci
+
+  (tmp_path / "metrics.csv").write_text(
+    "update,env_steps,loss,eval_return,eval_length,eval_return_seed0,eval_return_seed1\n"
+    "1,100,0.5,,,,\n"  # a training row without an evaluation
+    "2,200,0.4,3.0,10.0,2.0,4.0\n"
+    "3,300,0.3,nan,12.0,nan,6.0\n")
+  steps, returns = eval_curve(tmp_path)
+  np.testing.assert_array_equal(steps, [200, 300])
+  np.testing.assert_array_equal(returns[0], [2.0, 4.0])
+  assert np.isnan(returns[1, 0]) and returns[1, 1] == 6.0
+  assert mean_ci(returns, axis=1)[0][1] == 6.0

@@ -230,9 +230,9 @@ def train_pairs(runs_dir: Path, pairs, env_overrides: dict, policy_overrides: di
 
 
 def eval_curve(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
-  """The deterministic evaluations of a PPO run: env steps [E] and per-seed returns [E, S]."""
-  rows = list(csv.DictReader((Path(run_dir) / "metrics.csv").open()))
-  rows = [r for r in rows if r.get("eval_return") not in ("", None) and math.isfinite(float(r["eval_return"]))]
+  """The deterministic evaluations of a PPO run: env steps [E] and per-seed returns [E, S] (a seed's
+  non-finite return stays NaN, left out of mean_ci; the others' returns at that evaluation are kept)."""
+  rows = eval_rows(run_dir)
   seeds = sorted((k for k in rows[0] if k.startswith("eval_return_seed")), key=lambda k: int(k[16:]))
   steps = np.array([int(r["env_steps"]) for r in rows])
   returns = np.array([[float(r[k]) if r[k] not in ("", None) else np.nan for k in seeds] for r in rows])
