@@ -240,10 +240,10 @@ def test_bad_config_is_a_config_error(name, overrides, match):
     make_policy(name, centipede(2), **overrides)
 
 
-@pytest.mark.parametrize("name", ["gcn", "recgcn"])
-def test_separate_critic_keeps_value_gradients_out_of_the_actor(name):
+@pytest.mark.parametrize("name,extra", [("gcn", {}), ("recgcn", {}), ("recgcn", {"encoder_size": 5})])
+def test_separate_critic_keeps_value_gradients_out_of_the_actor(name, extra):
   env = centipede(6)
-  policy = make_policy(name, env, hidden_size=8)
+  policy = make_policy(name, env, hidden_size=8, **extra)
   x = jax.random.normal(jax.random.PRNGKey(0), (env.num_nodes, 3))
   params = policy.init(jax.random.PRNGKey(1), {"nodes": x})
   hidden = policy.initial_hidden()

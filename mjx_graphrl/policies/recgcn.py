@@ -169,8 +169,8 @@ class GConvGRUCell(nn.Module):
 
 
 class RecGCN(nn.Module):
-  """(nodes [N, F], hidden [N, T * L * H]) -> (hidden', PolicyOutput): optional encoder, L GConvGRU
-  cells, a per-node action head (outputs [N, slots] mapped to actuators) and a mean-pooled value.
+  """(nodes [N, F], hidden [N, T * L * H]) -> (hidden', PolicyOutput): per tower an optional encoder and
+  L GConvGRU cells, a per-node action head (outputs [N, slots] mapped to actuators) and a mean-pooled value.
   T = 2 towers when the critic has its own cells (actor state first), else 1."""
 
   cfg: RecGCNConfig
@@ -181,23 +181,22 @@ class RecGCN(nn.Module):
   @nn.compact
   def __call__(self, nodes: jax.Array, hidden: jax.Array, propagate) -> tuple[jax.Array, PolicyOutput]:
     cfg, act = self.cfg, activation(self.cfg.activation)
-    x = nodes
-    if cfg.encoder_size:
-      x = act(nn.Dense(cfg.encoder_size, name="encoder")(x))
     towers = 2 if cfg.separate_critic else 1
     states = jnp.split(hidden, towers * cfg.num_layers, axis=-1)
 
     def tower(prefix, x, states):
+      if cfg.encoder_size:  # each tower its own: a shared encoder would carry value gradients to the actor
+        x = act(nn.Dense(cfg.encoder_size, name=f"{prefix}encoder")(x))
       outs = []
       for i, h in enumerate(states):
         x = GConvGRUCell(cfg.hidden_size, cfg.k, name=f"{prefix}cell_{i}")(x, h, propagate)
         outs.append(x)
       return x, outs
 
-    x_actor, new_hidden = tower("", x, states[:cfg.num_layers])
+    x_actor, new_hidden = tower("", nodes, states[:cfg.num_layers])
     x_critic = x_actor
     if cfg.separate_critic:
-      x_critic, critic_hidden = tower("critic_", x, states[cfg.num_layers:])
+      x_critic, critic_hidden = tower("critic_", nodes, states[cfg.num_layers:])
       new_hidden += critic_hidden
     node_out = MLP((*cfg.head_sizes, self.slots), cfg.activation, name="actor")(x_actor)
     slots = np.asarray(self.actuator_slots)
