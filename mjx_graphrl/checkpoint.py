@@ -17,6 +17,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from mjx_graphrl import multihost
+from mjx_graphrl.errors import ConfigError
 
 
 def _stored(leaves) -> dict[str, np.ndarray]:
@@ -49,8 +50,20 @@ def restore(path: str | Path, like: Any) -> Any:
   (jax.eval_shape's ShapeDtypeStructs, so that a caller need not build the state to restore it)."""
   like = jax.tree_util.tree_map(
     lambda x: np.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, like)
-  leaves, treedef = jax.tree_util.tree_flatten(multihost.to_host(like))
-  stored = ocp.StandardCheckpointer().restore(Path(path).absolute(), _stored(leaves))
+  with_path, treedef = jax.tree_util.tree_flatten_with_path(multihost.to_host(like))
+  leaves = [x for _, x in with_path]
+  hint = "was it written with other env, policy or algo settings?"
+  try:
+    stored = ocp.StandardCheckpointer().restore(Path(path).absolute(), _stored(leaves))
+  except ValueError as e:  # orbax: the stored arrays are not those of this state, one by one
+    if "tree structures do not match" not in str(e):
+      raise
+    raise ConfigError(f"checkpoint {path} does not hold this state's {len(_stored(leaves))} arrays: {hint}") from None
   restored = [stored.get(f"leaf_{i:05d}", x) for i, x in enumerate(leaves)]
+  # orbax hands back the stored shapes whatever `like` asks for: a mismatch would surface later, in flax.
+  for (key, x), r in zip(with_path, restored):
+    if np.shape(r) != np.shape(x):
+      raise ConfigError(f"checkpoint {path}: {jax.tree_util.keystr(key)} has shape {np.shape(r)} there, "
+                        f"{np.shape(x)} in this state: {hint}")
   return jax.tree_util.tree_unflatten(treedef, [np.asarray(r, dtype=np.asarray(x).dtype)
                                                 for r, x in zip(restored, leaves)])
