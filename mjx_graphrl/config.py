@@ -48,6 +48,20 @@ def _is_a(value: Any, kind: Any) -> bool:
   return True
 
 
+def _coerce(value: Any, kind: Any) -> Any:
+  """A value that fits `kind` (_is_a), in that kind: a whole float for an int becomes the int (shapes and
+  range() take no 8.0), also inside tuples and unions; anything else is returned as it is."""
+  if kind is int:
+    return int(value)
+  origin, args = typing.get_origin(kind), typing.get_args(kind)
+  if origin in (typing.Union, types.UnionType):
+    return next((_coerce(value, a) for a in args if _is_a(value, a)), value)
+  if origin is tuple and isinstance(value, tuple):
+    items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+    return tuple(_coerce(v, a) for v, a in zip(value, items))
+  return value
+
+
 def _describe(kind: Any) -> str:
   """How an error names what a field takes: 'an integer', 'a list of numbers', ..."""
   plain = {bool: "true or false", int: "an integer", float: "a number", str: "a name (text)"}
@@ -79,6 +93,7 @@ def build_config(cls: type[T], overrides: dict[str, Any], what: str) -> T:
   for k, v in values.items():
     if not _is_a(v, kinds[k]):
       raise ConfigError(f"{what}: {k} must be {_describe(kinds[k])}, got {v!r}")
+    values[k] = _coerce(v, kinds[k])
   return cls(**values)
 
 

@@ -107,6 +107,42 @@ def test_numbers_of_either_kind_and_lists_pass_the_kind_check():
     build_config(ConsensusConfig, {"weight_range": [1, 2, 3]}, "x")
 
 
+@pytest.mark.parametrize("cls", all_config_classes(), ids=lambda c: c.__name__)
+def test_whole_floats_for_integers_come_out_as_ints(cls):
+  """8.0 passes the kind check of an int field; it used to reach flax shapes and range() as a float."""
+  import typing
+
+  kinds = typing.get_type_hints(cls)
+  fields = {f.name: f for f in dataclasses.fields(cls)}
+  ints = [n for n, k in kinds.items() if k is int or (typing.get_origin(k) is not tuple and int in typing.get_args(k))]
+  for name in ints:
+    default = fields[name].default
+    value = float(default) if isinstance(default, int) and not isinstance(default, bool) else 3.0
+    got = getattr(build_config(cls, {name: value}, "x"), name)
+    assert type(got) is int and got == value, (name, got)
+  tuples = [n for n, k in kinds.items() if typing.get_origin(k) is tuple and typing.get_args(k)[:1] == (int,)]
+  for name in tuples:
+    got = getattr(build_config(cls, {name: [8.0, 4.0]}, "x"), name)
+    assert got == (8, 4) and all(type(v) is int for v in got), (name, got)
+
+
+@pytest.mark.parametrize("name,overrides", [("gcn", {"hidden_size": 8.0, "num_layers": 2.0}),
+                                            ("recgcn", {"hidden_size": 8.0, "k": 2.0}),
+                                            ("consensus", {"hidden_sizes": [8.0]})])
+def test_graph_policies_take_whole_floats_for_sizes(name, overrides):
+  import jax
+
+  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.policies import make_policy
+
+  env = make_env("consensus", num_robots=4)
+  policy = make_policy(name, env, **overrides)
+  state = env.reset(jax.random.PRNGKey(0))
+  params = policy.init(jax.random.PRNGKey(1), state.obs)
+  _, out = policy.apply(params, state.obs, policy.initial_hidden())
+  assert out.mean.shape == (env.action_size,)
+
+
 @pytest.mark.parametrize("env", sorted(p.stem for p in (CONFIGS / "env").glob("*.yaml")))
 def test_env_label_names_what_overrides_change(env):
   from mjx_graphrl.envs import env_label
