@@ -359,3 +359,18 @@ def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_c
   params = policy.init(jax.random.PRNGKey(0), obs)
   assert set(_dot_precisions(lambda p: policy.apply(p, obs)[1].value, params)) == {
     "(Precision.HIGHEST, Precision.HIGHEST)"}
+
+
+@pytest.mark.parametrize("backend", ["segment", "dense"])
+@pytest.mark.parametrize("name", ["gcn", "recgcn"])
+def test_a_creature_policy_refuses_another_creatures_observation(name, backend):
+  """The segment backend used to run on, the extra nodes taken as isolated ones (actions for 6 legs)."""
+  small, big = centipede(6), centipede(10)
+  policy = make_policy(name, small, hidden_size=8, backend=backend)
+  params = policy.init(jax.random.PRNGKey(0), {"nodes": jnp.zeros((small.num_nodes, 3))})
+  with pytest.raises(ConfigError, match=f"graph has {small.num_nodes} nodes, got an observation of {big.num_nodes}"):
+    policy.apply(params, {"nodes": jnp.zeros((big.num_nodes, 3))}, policy.initial_hidden())
+  # The same params on the bigger creature: through its own policy.
+  bigger = make_policy(name, big, hidden_size=8, backend=backend)
+  _, out = bigger.apply(params, {"nodes": jnp.zeros((big.num_nodes, 3))}, bigger.initial_hidden())
+  assert out.mean.shape == (big.action_size,)

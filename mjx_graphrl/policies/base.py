@@ -148,6 +148,10 @@ def graph_propagator(env, obs, operator: str, backend: str) -> Callable[[jax.Arr
   graph = env.graph
   senders, receivers = mp.without_self_edges(graph.senders, graph.receivers)
   n = int(np.asarray(graph.n_node).sum())
+  got = np.shape(obs["nodes"])[0] if "nodes" in obs else n
+  if got != n:  # the segment backend would run on, treating the extra nodes as isolated ones
+    raise ConfigError(f"this policy was made for an env whose graph has {n} nodes, got an observation of {got}: "
+                      "make one per env with make_policy(name, env) (the params carry over)")
   with jax.ensure_compile_time_eval():  # normalize the static graph once, while tracing
     if backend == "dense":
       return _dense_propagator(operator, jnp.asarray(mp.dense_adjacency(senders, receivers, n)))

@@ -225,10 +225,11 @@ def make_recgcn_policy(env, **overrides) -> Policy:
     return module.init(key, obs["nodes"], hidden, graph_propagator(env, obs, "cheb", cfg.backend))
 
   def apply(params, obs, hidden) -> tuple[jax.Array, PolicyOutput]:
+    propagate = graph_propagator(env, obs, "cheb", cfg.backend)  # first: it checks the observation's N
     expected = (obs["nodes"].shape[0], width)
     if getattr(hidden, "shape", None) != expected:
       raise ValueError(f"recgcn is recurrent: hidden must be [N, {width}] = {expected} for one env "
                        f"(start from policy.initial_hidden()), got {getattr(hidden, 'shape', hidden)}")
-    return module.apply(params, obs["nodes"], hidden, graph_propagator(env, obs, "cheb", cfg.backend))
+    return module.apply(params, obs["nodes"], hidden, propagate)
 
   return Policy("recgcn", init, apply, initial_hidden, recurrent=True)
