@@ -119,7 +119,7 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.config import build_config
   from mjx_graphrl.envs import env_label, make_env
-  from mjx_graphrl.errors import ConfigError
+  from mjx_graphrl.errors import ConfigError, check_output_path
   from mjx_graphrl.policies import make_policy
 
   env_cfg, policy_cfg, algo_cfg = (dict(raw[g]) for g in GROUPS)
@@ -162,6 +162,8 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
       raise ConfigError(f"algo=imitation trains stateless policies; policy={policy_name} is recurrent (use algo=ppo)")
     if raw.get("resume"):
       raise ConfigError("resume is supported for algo=ppo only")
+    from mjx_graphrl.algos.imitation_run import check_evaluation
+    check_evaluation(env_name, env_cfg, config)
   else:
     from mjx_graphrl.algos.ppo_run import sharding_for
     config = build_config(PPOConfig, algo_cfg, "ppo algo")
@@ -172,7 +174,13 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   method = config.mode if algo_name == "imitation" else (preset or algo_name)  # dagger or bc; ppo or ppo_thesis
   default_dir = f"runs/{env_label(env_name, env_cfg)}-{policy_name}-{method}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
-  run_dir.mkdir(parents=True, exist_ok=True)
+  if not raw.get("resume"):
+    check_fresh_run_dir(run_dir, algo_name)
+  check_output_path(run_dir, "run_dir", directory=True)
+  try:
+    run_dir.mkdir(parents=True, exist_ok=True)
+  except OSError as e:
+    raise ConfigError(f"run_dir: cannot create {run_dir}: {e.strerror}") from None
   if jax.process_index() == 0:  # atomically: the other processes of a resumed run may be reading it
     tmp = run_dir / "config.yaml.tmp"
     tmp.write_text(resolved_yaml)
@@ -214,6 +222,20 @@ def _flat(d: dict, prefix: str = "") -> dict:
     else:
       out[f"{prefix}{k}"] = v
   return out
+
+
+def check_fresh_run_dir(run_dir: Path, algo_name: str) -> None:
+  """A new run must not write into another's run dir: its checkpoints would mix with the old ones (the
+  oldest pruned first, whichever run they are from) and render or resume would then read a state that
+  is not this config's."""
+  from mjx_graphrl.errors import ConfigError
+
+  held = [name for name in ("checkpoints", "policy") if any((run_dir / name).glob("*"))]
+  held += ["metrics.csv"] if (run_dir / "metrics.csv").exists() else []
+  if held:
+    go_on = f"add resume={run_dir} to continue it, " if algo_name == "ppo" else ""
+    raise ConfigError(f"run_dir {run_dir} already holds a run ({', '.join(held)}): {go_on}delete it, "
+                      "or choose another run_dir")
 
 
 def check_resume(run: Path, raw: dict) -> None:

@@ -65,6 +65,9 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   ("env.num_robots=1", "error: consensus: num_robots must be an integer >= 2, got 1"),
   ("env=ant policy=recgcn", "error: policy=recgcn needs a graph observation, and env 'ant' has a flat one only"),
   ("env.topology=star", "error: consensus: unknown topology 'star'; valid choices: complete, cycle"),
+  # The final evaluation's settings too, not after training.
+  ("algo.eval_topologies=[cycle,star]", "error: consensus: unknown topology 'star'; valid choices: complete,"),
+  ("algo.eval_sizes=[6,1]", "error: consensus: num_robots must be an integer >= 2, got 1"),
   ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),
   ("algo=ppo run_dir=x distributed.enabled=true distributed.num_processes=2",
    "error: distributed: give coordinator_address, num_processes and process_id together"),
@@ -89,6 +92,27 @@ def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
   assert result.stderr.startswith(expected), result.stderr
   assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
+  """A new run there pruned the old run's checkpoints with its own, and render/resume then failed in orbax."""
+  run = tmp_path / "run"
+  (run / "checkpoints" / "32").mkdir(parents=True)
+  (run / "metrics.csv").write_text("update\n32\n")
+  result = train("algo=ppo", f"run_dir={run}", timeout=120)
+  assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+  assert result.stderr.strip() == (f"error: run_dir {run} already holds a run (checkpoints, metrics.csv): add "
+                                   f"resume={run} to continue it, delete it, or choose another run_dir")
+  assert not (run / "config.yaml").exists() and (run / "metrics.csv").read_text() == "update\n32\n"
+  result = train(f"run_dir={run}", timeout=120)  # imitation has no resume
+  assert result.stderr.strip().endswith("already holds a run (checkpoints, metrics.csv): delete it, or choose "
+                                        "another run_dir"), result.stderr
+  blocker = tmp_path / "file"
+  blocker.write_text("")
+  result = train(f"run_dir={blocker / 'run'}", timeout=120)
+  assert result.returncode == 2 and "Traceback" not in result.stderr
+  assert result.stderr.strip() == f"error: run_dir: cannot write {blocker / 'run'}: {blocker} is a file, not a " \
+                                  "directory"
 
 
 def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_path):

@@ -70,33 +70,34 @@ def consensus_evaluation(env_overrides: dict[str, Any], policy_name: str, policy
   Returns (rows, curves): rows are dicts for the table; curves[(topology, N)] holds the mean
   disagreement over episodes vs time for "expert" and "policy" [steps + 1], and "time" [steps + 1].
   """
+  from tqdm.auto import tqdm
+
   rows, curves = [], {}
-  for n in sizes:
-    for topology in topologies:
-      env = make_env("consensus", **{**env_overrides, "num_robots": n, "topology": topology,
-                                     "episode_length": steps})
-      policy = make_policy(policy_name, env, **policy_overrides)
+  for n, topology in tqdm([(n, t) for n in sizes for t in topologies], desc="evaluating", unit="cell"):
+    env = make_env("consensus", **{**env_overrides, "num_robots": n, "topology": topology,
+                                   "episode_length": steps})
+    policy = make_policy(policy_name, env, **policy_overrides)
 
-      def both(k, env=env, policy=policy):
-        expert, _ = rollout(env, jax.vmap(env.expert_action), k, num_envs, steps)
-        learned, _ = rollout(env, policy_actor(policy, params), k, num_envs, steps)
-        return expert, learned
+    def both(k, env=env, policy=policy):
+      expert, _ = rollout(env, jax.vmap(env.expert_action), k, num_envs, steps)
+      learned, _ = rollout(env, policy_actor(policy, params), k, num_envs, steps)
+      return expert, learned
 
-      expert, learned = jax.device_get(jax.jit(both)(key))
-      e_time, e_frac = _summary(expert["consensus_time"][-1])
-      p_time, p_frac = _summary(learned["consensus_time"][-1])
-      ratio = paired_time_ratio(expert["consensus_time"][-1], learned["consensus_time"][-1])
-      rows.append({
-        "topology": topology, "N": n,
-        "expert_consensus_time": e_time, "policy_consensus_time": p_time,
-        "expert_reached": e_frac, "policy_reached": p_frac, "time_ratio": float(ratio),
-        "expert_final_disagreement": float(expert["disagreement"][-1].mean()),
-        "policy_final_disagreement": float(learned["disagreement"][-1].mean()),
-      })
-      curves[(topology, n)] = {
-        "time": np.arange(steps + 1) * env.dt,
-        "expert": expert["disagreement"].mean(axis=1), "policy": learned["disagreement"].mean(axis=1),
-      }
+    expert, learned = jax.device_get(jax.jit(both)(key))
+    e_time, e_frac = _summary(expert["consensus_time"][-1])
+    p_time, p_frac = _summary(learned["consensus_time"][-1])
+    ratio = paired_time_ratio(expert["consensus_time"][-1], learned["consensus_time"][-1])
+    rows.append({
+      "topology": topology, "N": n,
+      "expert_consensus_time": e_time, "policy_consensus_time": p_time,
+      "expert_reached": e_frac, "policy_reached": p_frac, "time_ratio": float(ratio),
+      "expert_final_disagreement": float(expert["disagreement"][-1].mean()),
+      "policy_final_disagreement": float(learned["disagreement"][-1].mean()),
+    })
+    curves[(topology, n)] = {
+      "time": np.arange(steps + 1) * env.dt,
+      "expert": expert["disagreement"].mean(axis=1), "policy": learned["disagreement"].mean(axis=1),
+    }
   return rows, curves
 
 

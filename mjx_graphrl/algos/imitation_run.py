@@ -18,6 +18,17 @@ from mjx_graphrl.logger import CsvLogger, unstack
 from mjx_graphrl.policies import make_policy
 
 
+def check_evaluation(env_name: str, env_overrides: dict, config: ImitationConfig) -> dict:
+  """Build each env of the final evaluation (N in eval_sizes x eval_topologies; nothing is traced), so
+  that a bad eval_topologies or eval_sizes is a ConfigError before training, not after. Returns the env
+  overrides the evaluation keeps (all but num_robots, topology and episode_length)."""
+  base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
+  for n in config.eval_sizes:
+    for topology in config.eval_topologies:
+      make_env(env_name, **{**base_env, "num_robots": n, "topology": topology, "episode_length": config.eval_steps})
+  return base_env
+
+
 def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str,
                   policy_overrides: dict, config: ImitationConfig) -> dict:
   """Train by imitation, evaluate expert vs policy on every topology and size, write the run dir.
@@ -37,6 +48,7 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
     print(f"note: mlp reads the flat state of N={env.num_robots} robots, so it is evaluated at N={env.num_robots} "
           f"only, not at N in {eval_sizes} (a graph policy runs on any N)", flush=True)
     eval_sizes = [env.num_robots]
+  base_env = check_evaluation(env_name, env_overrides, config)
 
   def chunk(state, length: int):
     return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
@@ -71,7 +83,6 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   if history:
     plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],
                       run_dir / "loss.png", "imitation loss (MSE to expert)", log=True)
-  base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
   print(f"evaluating expert vs {policy_name} (trained on N={env.num_robots}) on {len(config.eval_topologies)} "
         f"topologies x N in {eval_sizes} ...", flush=True)
   rows, curves = consensus_evaluation(base_env, policy_name, policy_overrides, state.params,
