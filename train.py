@@ -188,14 +188,17 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   try:
     if algo_name == "imitation":
       from mjx_graphrl.algos.imitation_run import run_imitation
-      run_imitation(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config)
+      result = run_imitation(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config)
     else:
       from mjx_graphrl.algos.ppo_run import run_ppo
-      run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
+      result = run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
   except KeyboardInterrupt:  # Ctrl-C before the loop, pressed twice, or in the final evaluation: one line
     print(interrupted_line(run_dir, algo_name), file=sys.stderr)
     from mjx_graphrl.interrupt import exit_skipping_teardown
     exit_skipping_teardown(130)  # orbax names a checkpoint <step> only once it is whole
+  if result.get("interrupted"):  # stopped early, all written: not a finished run for `train.py ... && next`
+    from mjx_graphrl.interrupt import exit_skipping_teardown
+    exit_skipping_teardown(130)  # without joining a compile that Ctrl-C left running
 
 
 def interrupted_line(run_dir: Path, algo_name: str) -> str:

@@ -85,7 +85,7 @@ def test_resuming_a_finished_run_says_there_is_nothing_to_train(tmp_path, capsys
   assert (run / "metrics.csv").read_text() == before
 
 
-def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
+def test_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
   run_dir = tmp_path / "run"
   args = ["algo=ppo", "policy=gcn", "policy.hidden_size=8", "algo.total_timesteps=800000", "algo.num_envs=8",
           "algo.num_unrolls=2", "algo.num_minibatches=4", "algo.num_evals=5000", "algo.eval_envs=2",
@@ -98,7 +98,7 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path):
   time.sleep(2.0)
   proc.send_signal(signal.SIGINT)
   out, err = proc.communicate(timeout=120)
-  assert proc.returncode == 0, err[-3000:]
+  assert proc.returncode == 130, err[-3000:]  # stopped early (saved): not 0, which would read as finished
   assert "interrupted: saved a checkpoint at update" in out and "Traceback" not in err
   saved = sorted(int(p.name) for p in (run_dir / "checkpoints").iterdir())
   assert saved and saved[-1] < 800000 // 80
@@ -139,6 +139,30 @@ def test_ctrl_c_is_answered_while_a_jitted_chunk_computes_and_a_second_one_abort
       wait_ready(ev)
   assert stop.requested and ready_when_handled == [False, False], ready_when_handled
   assert bool(jnp.isfinite(wait_ready(ev)["eval_return"]))  # and it still finishes, once waited for
+
+
+def test_ctrl_c_while_a_chunk_compiles_stops_without_waiting_for_it(tmp_path, monkeypatch):
+  """Ctrl-C used to wait for XLA to finish compiling and then for a whole chunk (on a CPU, at the default
+  sizes, minutes and hours), and a second one for the compile's thread to end."""
+  import threading
+
+  from mjx_graphrl.algos import ppo_run
+
+  signalled = []
+
+  def slow_compile(pool, jitted, *args):  # the first (chunk) compile takes 6 s; SIGINT comes 0.3 s into it
+    if signalled:
+      return pool.submit(lambda: jitted.lower(*args).compile())
+    signalled.append(time.perf_counter() + 0.3)
+    threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
+    return pool.submit(lambda: (time.sleep(6), jitted.lower(*args).compile())[1])
+
+  monkeypatch.setattr(ppo_run, "compile_ahead", slow_compile)
+  config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
+  result = run_ppo(tmp_path, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
+  assert result["interrupted"]
+  assert time.perf_counter() - signalled[0] < 3.0  # neither the 6 s compile nor a chunk after it
+  assert not (tmp_path / "metrics.csv").exists() and not (tmp_path / "checkpoints").exists()
 
 
 TWO_DEVICE_SCRIPT = textwrap.dedent("""

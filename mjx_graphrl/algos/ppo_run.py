@@ -76,6 +76,16 @@ def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
   return pool.submit(lambda: jitted.lower(*args).compile())
 
 
+def wait_compiled(future: Future, stop: StopRequest | None):
+  """compile_ahead's executable, or None once `stop` is requested while XLA still compiles it (which,
+  on a CPU, may take minutes: the run stops then rather than compile and run one more chunk)."""
+  while stop is not None and not future.done():
+    if stop.requested:
+      return None
+    time.sleep(0.005)
+  return future.result()
+
+
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
             config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
   """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ (the whole training state, two
@@ -131,13 +141,21 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
              unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
   t0, last, rate = time.perf_counter(), {}, float("nan")
   sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})
-  with StopRequest() as stop, ThreadPoolExecutor(max_workers=1 + len(sizes)) as pool:
+  # Not `with pool`: its exit would wait for compiles still running when Ctrl-C stops the loop.
+  pool = ThreadPoolExecutor(max_workers=1 + len(sizes))
+  with StopRequest() as stop:
     chunk_exe = {n: compile_ahead(pool, chunk, state, n) for n in sizes}
     eval_exe = compile_ahead(pool, evaluate, state, eval_keys)
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
-        state, metrics = wait_ready(chunk_exe[bound - done_updates].result()(state))  # Ctrl-C answered meanwhile
+        # One process alone may stop before a chunk; processes of a multi-host run stop together, after one.
+        exe = wait_compiled(chunk_exe[bound - done_updates], stop if jax.process_count() == 1 else None)
+        if exe is None:
+          tqdm.write(f"interrupted while XLA compiled the chunk after update {done_updates}: nothing of it ran"
+                     + (f"; the last checkpoint is update {done_updates}" if done_updates else ""))
+          break
+        state, metrics = wait_ready(exe(state))  # Ctrl-C answered meanwhile
         ev = multihost.to_host(wait_ready(eval_exe.result()(state, eval_keys)))
         metrics = multihost.to_host(metrics)
         chunk_s = time.perf_counter() - t_chunk
@@ -156,6 +174,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
           break
     finally:
       bar.close()
+      pool.shutdown(wait=False, cancel_futures=True)
       if writer:
         writer.close()
   interrupted = stop.requested
