@@ -136,6 +136,14 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   if config.num_evals > config.num_updates and main:
     print(f"note: algo.num_evals={config.num_evals} is more than the run's {config.num_updates} updates: "
           "evaluating after each update", flush=True)
+  total = config.num_updates * steps_per_update
+  if total != config.total_timesteps and main and not resume:
+    print(f"note: algo.total_timesteps={config.total_timesteps:,} is {config.num_updates} whole updates of "
+          f"{steps_per_update:,} env steps (num_envs x unroll_length x num_unrolls): {total:,}", flush=True)
+  if jax.default_backend() == "cpu" and env_name != "consensus" and total * config.num_seeds >= 1_000_000 and main:
+    print(f"note: {total * config.num_seeds:,} env steps of MJX on a CPU will take hours (MJX alone steps legged18 "
+          "at ~2.4K env-steps/s on a 2-core CPU, docs/benchmarks.md); a CPU-sized try: algo.num_envs=16 "
+          "algo.num_minibatches=4 algo.total_timesteps=2560", flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
@@ -149,12 +157,18 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     try:
       for bound in bounds:
         t_chunk = time.perf_counter()
+        future = chunk_exe[bound - done_updates]
+        compiling = not future.done()
+        if compiling:
+          bar.set_postfix_str("XLA compiling", refresh=True)  # the first compile may take minutes: say so
         # One process alone may stop before a chunk; processes of a multi-host run stop together, after one.
-        exe = wait_compiled(chunk_exe[bound - done_updates], stop if jax.process_count() == 1 else None)
+        exe = wait_compiled(future, stop if jax.process_count() == 1 else None)
         if exe is None:
           tqdm.write(f"interrupted while XLA compiled the chunk after update {done_updates}: nothing of it ran"
                      + (f"; the last checkpoint is update {done_updates}" if done_updates else ""))
           break
+        if compiling or not last:
+          bar.set_postfix_str("training", refresh=True)
         state, metrics = wait_ready(exe(state))  # Ctrl-C answered meanwhile
         ev = multihost.to_host(wait_ready(eval_exe.result()(state, eval_keys)))
         metrics = multihost.to_host(metrics)
