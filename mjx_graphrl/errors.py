@@ -51,9 +51,26 @@ def writable_file(text: str) -> str:
   return text
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+  """--help keeps the description's own line breaks and names each option's default (lists as typed)."""
+
+  def _get_help_string(self, action):
+    text = action.help or ""
+    default = action.default
+    unset = default is None or default is False or default is argparse.SUPPRESS or default in ([], (), "")
+    if action.option_strings and not unset and "default" not in text:
+      shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else str(default)
+      text += f" (default: {shown})".replace("%", "%%")
+    return text
+
+
 class ArgumentParser(argparse.ArgumentParser):
   """argparse for the command-line tools, whose errors are one line (exit 2) as every other refusal
-  of bad input here, instead of the usage block argparse prints above them."""
+  of bad input here, instead of the usage block argparse prints above them; --help names defaults."""
+
+  def __init__(self, *args, **kwargs):
+    kwargs.setdefault("formatter_class", HelpFormatter)
+    super().__init__(*args, **kwargs)
 
   def error(self, message: str):
     self.exit(2, f"error: {message} (see {self.prog} --help)\n")

@@ -30,7 +30,6 @@ if "mujoco" not in sys.modules:
   if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-import argparse
 import dataclasses
 import importlib
 import warnings
@@ -462,8 +461,7 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
 # -- CLI -----------------------------------------------------------------------------------------------
 
 def main(argv: list[str] | None = None) -> int:
-  parser = ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser = ArgumentParser(prog="python -m mjx_graphrl.render", description=__doc__)
   parser.add_argument("run_dir", nargs="?", help="a run directory (config.yaml + checkpoints/, or policy/ for PPO)")
   parser.add_argument("--out", required=True, help="video file: .mp4 or .gif")
   defaults = RenderConfig()

@@ -243,6 +243,32 @@ def test_scaling_ctrl_c_lets_the_run_in_flight_save_its_checkpoint_and_stops(tmp
   assert not (root / "devices2").exists()
 
 
+def test_help_names_each_options_default(capsys, monkeypatch):
+  from mjx_graphrl.benchmarks.envs import main
+
+  monkeypatch.setenv("COLUMNS", "300")  # one line per option
+  with pytest.raises(SystemExit):
+    main(["--help"])
+  text = capsys.readouterr().out
+  assert "numbers of envs (default: 4096 16384 65536)" in text  # a list as it is typed
+  assert "env steps per jitted call (default: 100)" in text
+  assert "(default: None)" not in text and "(default: )" not in text  # nothing shown for unset options
+
+
+def test_scaling_refuses_a_run_root_that_holds_earlier_runs(tmp_path, capsys):
+  """train.py would refuse the second run's dir only after the first run had trained."""
+  from mjx_graphrl.benchmarks.scaling import main
+
+  (tmp_path / "devices2").mkdir()
+  (tmp_path / "devices2" / "metrics.csv").write_text("update\n1\n")
+  with pytest.raises(SystemExit) as exit_info:
+    main(["--cpu", "--env", "consensus", "--devices", "1", "2", "--run-root", str(tmp_path)])
+  assert exit_info.value.code == 2
+  assert capsys.readouterr().err.startswith(f"error: --run-root {tmp_path} holds runs of an earlier benchmark "
+                                            "(devices2); choose another")
+  assert not (tmp_path / "devices1").exists()
+
+
 def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   import importlib
 

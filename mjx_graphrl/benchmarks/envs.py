@@ -83,8 +83,7 @@ def split_list(values: list[str]) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks envs", description=__doc__)
   parser.add_argument("--envs", nargs="+", default=list(DEFAULT_ENVS), help="env names (ant = Brax's)")
   parser.add_argument("--batch-sizes", nargs="+", default=["4096", "16384", "65536"], help="numbers of envs")
   parser.add_argument("--steps-per-call", type=positive_int, default=100, help="env steps per jitted call")

@@ -9,7 +9,6 @@ the policies should default to on that card.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
 from functools import partial
@@ -89,8 +88,7 @@ def make_step(policy, mode: str):
 
 
 def parse_args(argv):
-  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks policies", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks policies", description=__doc__)
   p.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[4096, 16384, 65536], help="envs per call")
   p.add_argument("--policies", nargs="+", default=["gcn", "recgcn"], choices=["gcn", "recgcn"])
   p.add_argument("--backends", nargs="+", default=["dense", "segment"], choices=["dense", "segment"])

@@ -22,7 +22,6 @@ after compilation far slower); wall times include everything, compile too.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -161,8 +160,7 @@ def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> di
 
 
 def main(argv: list[str]) -> int:
-  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
                       choices=["brax", "policies", "seeds", "breakdown"])
   parser.add_argument("--ant-steps", type=positive_int, default=30_000_000)

@@ -17,7 +17,6 @@ and the final evaluation return. Against 1 device: `speedup` (target >= 0.9 d) a
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import os
@@ -156,8 +155,7 @@ def gpu_names() -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+  p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__)
   p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
   p.add_argument("--env", default="legged18")
   p.add_argument("--policy", default="recgcn")
@@ -190,6 +188,9 @@ def main(argv: list[str]) -> int:
   root = Path(args.run_root or f"runs/scaling-{time.strftime('%Y%m%d-%H%M%S')}")
   if root.exists() and not root.is_dir():
     p.error(f"--run-root {root} is a file, not a directory")
+  held = [f"devices{d}" for d in args.devices if (root / f"devices{d}" / "metrics.csv").exists()]
+  if held:  # train.py refuses a run dir that holds a run, but only once the runs before it are done
+    p.error(f"--run-root {root} holds runs of an earlier benchmark ({', '.join(held)}); choose another")
   if args.cpu and args.env != "consensus":
     from mjx_graphrl.algos.ppo_run import forced_cpu_devices_can_hang  # (here: it imports the envs and policies)
 

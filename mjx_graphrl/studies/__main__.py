@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 
@@ -23,8 +22,7 @@ def _names(text: str) -> tuple[str, ...]:
 
 def main(argv: list[str] | None = None) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.studies",
-                          description=importlib.import_module("mjx_graphrl.studies").__doc__,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+                          description=importlib.import_module("mjx_graphrl.studies").__doc__)
   parser.add_argument("name", help=f"one of {', '.join(STUDIES)}")
   parser.add_argument("--scale", default="small",
                       help="small (CPU, minutes; the default) or full (GPU, the issue's budget)")
