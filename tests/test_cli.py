@@ -202,8 +202,8 @@ def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_pat
 
   train_py = load_train_py()
   names = []
-  monkeypatch.setattr(ppo_run, "run_ppo", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
-  monkeypatch.setattr(imitation_run, "run_imitation", lambda run_dir, *a, **k: names.append(Path(run_dir).name))
+  monkeypatch.setattr(ppo_run, "run_ppo", lambda run_dir, *a, **k: names.append(Path(run_dir).name) or {})
+  monkeypatch.setattr(imitation_run, "run_imitation", lambda run_dir, *a, **k: names.append(Path(run_dir).name) or {})
   monkeypatch.chdir(tmp_path)
   for overrides, preset in ((["algo=ppo_thesis", "policy=gcn"], "ppo_thesis"), (["algo.mode=bc"], "imitation")):
     with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
@@ -257,7 +257,11 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monk
 
   train_py = load_train_py()
 
-  def ctrl_c(*args, **kwargs):
+  saved = None
+
+  def ctrl_c(run_dir, *args, **kwargs):  # after writing checkpoint `saved`, if any, as a trainer would
+    if saved:
+      (run_dir / "checkpoints" / str(saved)).mkdir(parents=True)
     raise KeyboardInterrupt
 
   def exit_code(code):
@@ -269,8 +273,6 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monk
   with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
     cfg = compose("config", overrides=["algo=ppo", "policy=gcn", f"run_dir={run_dir}"])
   for saved in (None, 3):
-    if saved:
-      (run_dir / "checkpoints" / str(saved)).mkdir(parents=True)
     with pytest.raises(SystemExit) as stop:
       train_py.launch(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_yaml(cfg), "ppo")
     assert stop.value.code == 130
