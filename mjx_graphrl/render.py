@@ -121,7 +121,7 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   """
   from mjx_graphrl import checkpoint
   from mjx_graphrl.envs import env_label, make_env
-  from mjx_graphrl.policies import make_policy
+  from mjx_graphrl.policies import SIZE_TIED_POLICIES, make_policy
 
   raw = read_run_config(run_dir)
   env_name, env_cfg = _split(raw["env"])
@@ -130,7 +130,8 @@ def load_run(run_dir: str | Path, env_overrides: dict | None = None) -> LoadedPo
   train_env = make_env(env_name, **env_cfg)
   env = make_env(env_name, **{**env_cfg, **(env_overrides or {})}) if env_overrides else train_env
   label = env_label(env_name, {**env_cfg, **(env_overrides or {})})
-  if policy_name == "mlp" and env.observation_size != train_env.observation_size:  # graph policies fit any size
+  # Graph policies fit any size.
+  if policy_name in SIZE_TIED_POLICIES and env.observation_size != train_env.observation_size:
     raise ConfigError(f"render: an mlp reads a flat observation of one size: this one was trained on "
                       f"{env_label(env_name, env_cfg)} ({train_env.observation_size}), {label} has "
                       f"{env.observation_size}; only graph policies (gcn, recgcn, consensus) run on another size")

@@ -272,7 +272,7 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monk
   run_dir = tmp_path / "run"
   with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
     cfg = compose("config", overrides=["algo=ppo", "policy=gcn", f"run_dir={run_dir}"])
-  for saved in (None, 3):
+  for saved in (None, 3):  # noqa: B007 (ctrl_c reads it)
     with pytest.raises(SystemExit) as stop:
       train_py.launch(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_yaml(cfg), "ppo")
     assert stop.value.code == 130

@@ -15,7 +15,7 @@ from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.interrupt import StopRequest
 from mjx_graphrl.logger import CsvLogger, unstack
-from mjx_graphrl.policies import make_policy
+from mjx_graphrl.policies import SIZE_TIED_POLICIES, make_policy
 
 
 def check_evaluation(env_name: str, env_overrides: dict, config: ImitationConfig) -> dict:
@@ -44,7 +44,7 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   policy = make_policy(policy_name, env, **policy_overrides)
   init, update, _ = make_imitation(config, env, policy)
   eval_sizes = list(config.eval_sizes)
-  if policy_name == "mlp" and eval_sizes != [env.num_robots]:  # its input layer is sized for this N
+  if policy_name in SIZE_TIED_POLICIES and eval_sizes != [env.num_robots]:  # its input layer is sized for this N
     print(f"note: mlp reads the flat state of N={env.num_robots} robots, so it is evaluated at N={env.num_robots} "
           f"only, not at N in {eval_sizes} (a graph policy runs on any N)", flush=True)
     eval_sizes = [env.num_robots]

@@ -18,6 +18,9 @@ POLICIES: dict[str, tuple[str, str]] = {
 # The policies that read the graph observation; their parameters run on any graph size (mlp's are tied
 # to one obs_dim, and `consensus` needs the swarm itself).
 GRAPH_POLICIES = ("gcn", "recgcn")
+# The policies whose parameters fit one observation size only: a run of them renders or evaluates on
+# that size alone.
+SIZE_TIED_POLICIES = ("mlp",)
 
 
 def policy_names() -> list[str]:
@@ -38,5 +41,5 @@ def make_policy(name: str, env, precision: str = "float32", **overrides) -> Poli
   return with_precision(getattr(importlib.import_module(module), factory)(env, **overrides), precision)
 
 
-__all__ = ["GRAPH_POLICIES", "POLICIES", "PRECISIONS", "Policy", "PolicyOutput", "make_policy", "policy_names",
-           "reset_hidden"]
+__all__ = ["GRAPH_POLICIES", "POLICIES", "PRECISIONS", "SIZE_TIED_POLICIES", "Policy", "PolicyOutput", "make_policy",
+           "policy_names", "reset_hidden"]
