@@ -318,3 +318,43 @@ def test_benchmarks_refuse_bad_input_before_measuring_anything(bench, args, mess
   assert code == 2 and message in out.err, out.err
   assert out.err.startswith("error: ") and out.err.count("\n") == 1, out.err  # one line, no usage block
   assert "{" not in out.out and "Traceback" not in out.err  # no JSON row: nothing was measured
+
+
+def test_seeds_part_divides_by_the_one_seed_run_whatever_the_order(monkeypatch, capsys):
+  """--seed-counts 16 1 used to take the 16-seed run (run first) as the "vs 1 seed" baseline."""
+  from mjx_graphrl.benchmarks import ppo
+
+  monkeypatch.setattr(ppo, "train_timed", lambda cfg, *a, **k: {"steady_steps_per_s": 100.0 * cfg.num_seeds ** 0.5})
+  monkeypatch.setattr(ppo, "write_jsonl", lambda rows, out: None)
+  seen = []
+  monkeypatch.setattr(ppo, "format_table", lambda rows, cols: seen.extend(rows) or "")
+  assert ppo.main(["--parts", "seeds", "--seed-counts", "16", "1", "--seed-envs", "2", "--seed-updates", "4"]) == 0
+  ratio = {r["num_seeds"]: r["aggregate_over_one_seed"] for r in seen}
+  assert ratio == {1: 1.0, 16: 4.0}
+  assert ppo.main(["--parts", "seeds", "--seed-counts", "4", "--seed-envs", "2", "--seed-updates", "4"]) == 0
+  assert seen[-1]["aggregate_over_one_seed"] is None  # no 1-seed run: no ratio to it
+
+
+@pytest.mark.parametrize("args,message", [
+  (["--parts", "seeds", "--seed-updates", "1"],
+   "--seed-updates: 1 update(s) make 1 chunk(s), none after the 1 warm-up"),
+  (["--parts", "brax", "--num-envs", "3"], "--parts brax: --num-envs x 16 sequences must split into 32 minibatches"),
+  (["--parts", "brax", "--ant-steps", "400000", "--chunks", "4", "--warmup-chunks", "2"],
+   "--ant-steps: 1 update(s) make 1 chunk(s), none after the 2 warm-up"),
+])
+def test_ppo_benchmark_refuses_budgets_without_a_steady_chunk(args, message, capsys):
+  """Such a run's "steady" rate was the compile chunk's (or, for Brax, NaN)."""
+  from mjx_graphrl.benchmarks import ppo
+
+  with pytest.raises(SystemExit) as exit_info:
+    ppo.main(args)
+  assert exit_info.value.code == 2 and capsys.readouterr().err.startswith(f"error: {message}")
+
+
+def test_scaling_reads_a_chunk_whose_evaluation_is_nan_as_its_own(tmp_path):
+  from mjx_graphrl.benchmarks.scaling import read_chunks
+
+  (tmp_path / "metrics.csv").write_text(
+    "update,env_steps,eval_return,eval_length,env_steps_per_s,chunk_s\n"
+    "1,10,,,,\n2,20,5.0,10,4.0,5.0\n3,30,,,,\n4,40,nan,10,4.0,5.0\n5,50,,,,\n6,60,7.0,10,4.0,5.0\n")
+  assert [c["updates"] for c in read_chunks(tmp_path / "metrics.csv")] == [2, 2, 2]  # not [2, 4]

@@ -71,11 +71,16 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
     ev = jax.device_get(eval_exe.result()(state, keys))
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
-  steady = times[min(warmup_chunks, len(times) - 1):]
+  steady = times[warmup_chunks:]  # none left (main refuses such budgets): NaN, not the compile chunk's rate
   return {"wall_s": wall, "train_wall_s": train_wall, "compile_and_first_chunk_s": times[0],
-          "steady_steps_per_s": steps * len(steady) / sum(steady),
+          "steady_steps_per_s": steps * len(steady) / sum(steady) if steady else float("nan"),
           "env_steps": len(times) * per_chunk * config.steps_per_update,
           "reward": float(ev["eval_return"].mean())}
+
+
+def num_chunks(config: PPOConfig, chunks: int) -> int:
+  """How many jitted chunks train_timed runs (config.num_updates // its updates per chunk)."""
+  return config.num_updates // max(1, config.num_updates // chunks)
 
 
 def raw_steps_per_s(env, num_envs: int, steps: int = 20) -> float:
@@ -98,11 +103,17 @@ def brax_steady_sps(progress: list[dict], warmup_epochs: int) -> float:
   return sum(sps) / len(sps) if sps else float("nan")
 
 
+def brax_batch_size(num_envs: int) -> int:
+  """Brax's batch_size (sequences per minibatch) for ours' update at num_envs: num_envs x num_unrolls
+  sequences of unroll_length steps in num_minibatches minibatches (2048 at 4096 envs)."""
+  return num_envs * BRAX_SETTINGS["num_unrolls"] // BRAX_SETTINGS["num_minibatches"]
+
+
 def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epochs: int,
                   hidden: tuple[int, ...]) -> dict:
   """Brax's PPO trainer on its ant with the same settings and the same networks as ours (policy and
   value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: see `brax_steady_sps`;
-  wall with compile."""
+  wall with compile. Brax trains num_evals - 1 epochs (an evaluation before the first)."""
   import functools
 
   from brax import envs as brax_envs
@@ -119,7 +130,7 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
     environment=brax_envs.get_environment("ant", backend="mjx"), num_timesteps=num_timesteps,
     num_evals=num_evals, reward_scaling=10, episode_length=1000, normalize_observations=True, action_repeat=1,
     unroll_length=5, num_minibatches=32, num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4,
-    entropy_cost=1e-2, num_envs=num_envs, batch_size=2048, seed=0, network_factory=factory,
+    entropy_cost=1e-2, num_envs=num_envs, batch_size=brax_batch_size(num_envs), seed=0, network_factory=factory,
     deterministic_eval=True,
     progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), dict(m))))
   wall = time.perf_counter() - t0
@@ -185,6 +196,9 @@ def main(argv: list[str]) -> int:
   n_env = args.num_envs
   if {"brax", "policies"} & set(args.parts) and not 0 <= args.warmup_chunks < args.chunks:  # (seeds: 4 and 1)
     parser.error(f"--warmup-chunks must be in 0..--chunks - 1 ({args.chunks - 1}), got {args.warmup_chunks}")
+  if "brax" in args.parts and (n_env * BRAX_SETTINGS["num_unrolls"]) % BRAX_SETTINGS["num_minibatches"]:
+    parser.error(f"--parts brax: --num-envs x {BRAX_SETTINGS['num_unrolls']} sequences must split into "
+                 f"{BRAX_SETTINGS['num_minibatches']} minibatches (Brax's batch_size), got --num-envs {n_env}")
   # The legged18 runs of parts policies and breakdown; the default order puts gcn last: on a short device
   # lease, the targets' pair (mlp, recgcn) comes first.
   runs = [(name, p) for name in args.policies for p in (args.recgcn_precisions if name == "recgcn" else ["float32"])]
@@ -203,7 +217,17 @@ def main(argv: list[str]) -> int:
     seed_cfgs = [PPOConfig(num_envs=args.seed_envs, num_seeds=seeds, unroll_length=5, num_unrolls=16,
                            num_minibatches=8, update_epochs=4,
                            total_timesteps=args.seed_envs * 80 * args.seed_updates)
-                 for seeds in args.seed_counts] if "seeds" in args.parts else []
+                 for seeds in sorted(args.seed_counts)] if "seeds" in args.parts else []  # 1 seed, the baseline, first
+    # Each timed run needs a chunk after its warm-up ones, or its "steady" rate would be the compile's.
+    budgets = [("--legged-steps", legged_cfg, args.chunks, args.warmup_chunks)] if "policies" in args.parts else []
+    budgets += [("--seed-updates", c, 4, 1) for c in seed_cfgs[:1]]
+    if "brax" in args.parts:
+      budgets.append(("--ant-steps", PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps),
+                      args.chunks, args.warmup_chunks))
+    for flag, c, chunks, warmup in budgets:
+      if num_chunks(c, chunks) <= warmup:
+        raise ConfigError(f"{flag}: {c.num_updates} update(s) make {num_chunks(c, chunks)} chunk(s), none after the "
+                          f"{warmup} warm-up one(s): give a larger budget")
     if not {"policies", "breakdown"} & set(args.parts) and (args.policy_set or args.ppo_set):
       raise ConfigError("--policy-set and --ppo-set set the legged18 runs of parts policies and breakdown; "
                         f"--parts {' '.join(args.parts)} has none")
@@ -220,8 +244,8 @@ def main(argv: list[str]) -> int:
     # Printed now, so that a run cut off during Brax's training still shows ours.
     print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
           f"wall {ours['wall_s']:.0f} s; now Brax's trainer", file=sys.stderr, flush=True)
-    brax = brax_baseline(args.ant_steps, args.chunks, n_env, args.warmup_chunks, hidden)
-    rows.append({"benchmark": "ppo_vs_brax_ant", "ours_steps_per_s": ours["steady_steps_per_s"],
+    brax = brax_baseline(args.ant_steps, args.chunks + 1, n_env, args.warmup_chunks, hidden)  # as many epochs as chunks
+    rows.append({"benchmark": "ppo_vs_brax_ant", "num_envs": n_env, "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
                  "ours_env_steps": ours["env_steps"], "brax_env_steps": brax["env_steps"],
@@ -259,10 +283,11 @@ def main(argv: list[str]) -> int:
     for cfg in seed_cfgs:
       print(f"legged6 gcn, {cfg.num_seeds} seed(s) x {cfg.num_envs} envs:", file=sys.stderr, flush=True)
       r = train_timed(cfg, env, make_policy("gcn", env), 4, 1)
-      single = single or r["steady_steps_per_s"]
+      if cfg.num_seeds == 1:
+        single = r["steady_steps_per_s"]
       rows.append({"benchmark": "ppo_seeds", "num_seeds": cfg.num_seeds, "envs_per_seed": args.seed_envs,
                    "updates": cfg.num_updates, **r,
-                   "aggregate_over_one_seed": r["steady_steps_per_s"] / single, **info})
+                   "aggregate_over_one_seed": r["steady_steps_per_s"] / single if single else None, **info})
       write_jsonl(rows[-1:], args.out)
 
   cols = [("benchmark", "benchmark"), ("policy", "policy"), ("precision", "precision"), ("num_seeds", "seeds"),

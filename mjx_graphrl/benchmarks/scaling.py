@@ -18,7 +18,6 @@ and the final evaluation return. Against 1 device: `speedup` (target >= 0.9 d) a
 from __future__ import annotations
 
 import csv
-import math
 import os
 import platform
 import re
@@ -32,15 +31,15 @@ from mjx_graphrl.benchmarks.common import format_table, library_versions, plot_f
 from mjx_graphrl.errors import ArgumentParser, positive_int, writable_file
 
 TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
-FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "run_dir", "resume", "env", "policy",
-              "algo")
+FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "algo.num_seeds", "run_dir", "resume", "env",
+              "policy", "algo")  # (num_seeds > 1 runs on one device: the runs on more would fail)
 
 
 def read_chunks(metrics_csv: Path) -> list[dict]:
   """The rows of metrics.csv that end a chunk (those with an evaluation), each with the number of
   updates its chunk ran. Returns [{update, updates, env_steps, eval_return, env_steps_per_s, chunk_s}]."""
   with open(metrics_csv) as f:
-    rows = [r for r in csv.DictReader(f) if r.get("eval_return") and math.isfinite(float(r["eval_return"]))]
+    rows = [r for r in csv.DictReader(f) if r.get("eval_length")]  # not by a finite return: a NaN one ends a chunk too
   out, prev = [], 0
   for r in rows:
     update = int(r["update"])
