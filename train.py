@@ -185,6 +185,7 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
     tmp = run_dir / "config.yaml.tmp"
     tmp.write_text(resolved_yaml)
     tmp.replace(run_dir / "config.yaml")
+  from mjx_graphrl.interrupt import exit_skipping_teardown
   try:
     if algo_name == "imitation":
       from mjx_graphrl.algos.imitation_run import run_imitation
@@ -194,10 +195,8 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
       result = run_ppo(run_dir, seed, env_name, env_cfg, policy_name, policy_cfg, config, resume=raw.get("resume"))
   except KeyboardInterrupt:  # Ctrl-C before the loop, pressed twice, or in the final evaluation: one line
     print(interrupted_line(run_dir, algo_name), file=sys.stderr)
-    from mjx_graphrl.interrupt import exit_skipping_teardown
     exit_skipping_teardown(130)  # orbax names a checkpoint <step> only once it is whole
   if result.get("interrupted"):  # stopped early, all written: not a finished run for `train.py ... && next`
-    from mjx_graphrl.interrupt import exit_skipping_teardown
     exit_skipping_teardown(130)  # without joining a compile that Ctrl-C left running
 
 

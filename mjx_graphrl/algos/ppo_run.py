@@ -145,7 +145,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
           "at ~2.4K env-steps/s on a 2-core CPU, docs/benchmarks.md); a CPU-sized try: algo.num_envs=16 "
           "algo.num_minibatches=4 algo.total_timesteps=2560", flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
-  bar = tqdm(total=config.num_updates * steps_per_update, initial=done_updates * steps_per_update,
+  bar = tqdm(total=total, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
   t0, last, rate = time.perf_counter(), {}, float("nan")
   sizes = sorted({b - a for a, b in zip([done_updates, *bounds[:-1]], bounds)})

@@ -221,9 +221,10 @@ def main(argv: list[str]) -> int:
     # Each timed run needs a chunk after its warm-up ones, or its "steady" rate would be the compile's.
     budgets = [("--legged-steps", legged_cfg, args.chunks, args.warmup_chunks)] if "policies" in args.parts else []
     budgets += [("--seed-updates", c, 4, 1) for c in seed_cfgs[:1]]
-    if "brax" in args.parts:
-      budgets.append(("--ant-steps", PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps),
-                      args.chunks, args.warmup_chunks))
+    ant_cfg = (PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps, eval_envs=128)
+               if "brax" in args.parts else None)
+    if ant_cfg:
+      budgets.append(("--ant-steps", ant_cfg, args.chunks, args.warmup_chunks))
     for flag, c, chunks, warmup in budgets:
       if num_chunks(c, chunks) <= warmup:
         raise ConfigError(f"{flag}: {c.num_updates} update(s) make {num_chunks(c, chunks)} chunk(s), none after the "
@@ -237,9 +238,8 @@ def main(argv: list[str]) -> int:
 
   if "brax" in args.parts:
     ant = make_env("ant")
-    cfg = PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps, eval_envs=128)
     hidden = (256, 256)
-    ours = train_timed(cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
+    ours = train_timed(ant_cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
                        args.chunks, args.warmup_chunks)
     # Printed now, so that a run cut off during Brax's training still shows ours.
     print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
