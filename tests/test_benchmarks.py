@@ -290,6 +290,8 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   ("consensus", ["--batch-sizes", "2", "--out", "<file>/rows.jsonl"], "is a file, not a directory"),
   ("envs", ["--window", "0"], "argument --window: expected a whole number >= 1, got 0"),
   ("envs", ["--batch-sizes", "-2"], "--batch-sizes takes whole numbers of envs >= 1, got -2"),
+  ("envs", ["--envs", ","], "error: --envs names nothing"),  # once measured nothing and exited 0
+  ("envs", ["--batch-sizes", ",", ","], "error: --batch-sizes names nothing"),
   ("policies", ["--legs", "5"], "error: centipede: need an even num_legs >= 2"),
   ("policies", ["--env", "consensus"], "error: policies: --env consensus has no static creature graph"),
   ("policies", ["--env", "legged6", "--legs", "30"], "--env takes its graph and F from the env"),

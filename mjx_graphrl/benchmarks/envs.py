@@ -105,6 +105,9 @@ def main(argv: list[str]) -> int:
     sizes = [positive_int(b) for b in split_list(args.batch_sizes)]
   except argparse.ArgumentTypeError:
     parser.error(f"--batch-sizes takes whole numbers of envs >= 1, got {' '.join(args.batch_sizes)}")
+  for flag, values in (("--envs", names), ("--batch-sizes", sizes)):
+    if not values:  # e.g. `--envs ,`: nothing would be measured, and the run would look like a success
+      parser.error(f"{flag} names nothing")
   try:  # bad names or values fail here, before anything compiles
     overrides = parse_assignments(args.set, "--set")
     envs = {name: make_bench_env(name, overrides) for name in names}
