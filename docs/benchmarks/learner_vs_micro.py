@@ -6,7 +6,7 @@ One legged18 update breakdown (`benchmarks ppo --parts breakdown`'s split into r
 learner time) at NUM_ENVS envs, and the micro-benchmark's train step (`benchmarks policies`: one
 vmapped forward + backward) on as many graphs as one PPO minibatch holds samples. ratio = PPO's
 seconds per minibatch step (BPTT over unroll_length steps) / the micro step's; 1 means the PPO learner
-costs what the policy's own gradient costs. Prints one JSON line.
+costs what the policy's own gradient costs. Prints one JSON line (with the card and versions).
 """
 import json
 import sys
@@ -14,7 +14,7 @@ import sys
 import jax
 import jax.numpy as jnp
 
-from mjx_graphrl.benchmarks.common import time_steady
+from mjx_graphrl.benchmarks.common import machine_info, time_steady
 from mjx_graphrl.benchmarks.policies import batched, make_step
 from mjx_graphrl.benchmarks.ppo import legged_config, update_breakdown
 from mjx_graphrl.envs import make_env
@@ -34,4 +34,4 @@ t = time_steady(make_step(policy, "train"), carry, window=3, min_warmup_calls=3,
 micro_ms = 1e3 * t["per_call_s"]
 print(json.dumps({**settings, "NE": num_envs, "minibatch_samples": samples, "sgd_step_ms": r["sgd_step_ms"],
                   "micro_train_ms": micro_ms, "ratio": r["sgd_step_ms"] / micro_ms, "rollout_s": r["rollout_s"],
-                  "epoch_s": r["epoch_s"]}))
+                  "epoch_s": r["epoch_s"], **machine_info()}))  # card and versions, as the package's benchmarks
