@@ -42,6 +42,27 @@ def test_gae_matches_a_plain_loop():
   np.testing.assert_allclose(np.asarray(targets), expected + v, rtol=1e-4, atol=1e-5)
 
 
+def test_a_non_finite_step_stays_inside_its_own_episode():
+  """A NaN reward or value in one episode once leaked back across the boundary (0 * NaN is NaN) into
+  every earlier step of that env, and so into many skipped minibatches."""
+  r = np.array([1.0, 1.0, 1.0, 1.0, np.nan, 1.0])[:, None]  # NaN reward in the episode after t=2
+  v = np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5])[:, None]
+  for term, trunc in (([0, 0, 1, 0, 0, 0], [0] * 6), ([0] * 6, [0, 0, 1, 0, 0, 0])):
+    args = (r, v, np.array(term, float)[:, None], np.array(trunc, float)[:, None], np.ones(1))
+    adv, targets = losses.compute_gae(*(jnp.asarray(x, jnp.float32) for x in args), 0.97, 0.9)
+    adv, targets = np.asarray(adv)[:, 0], np.asarray(targets)[:, 0]
+    assert np.isfinite(adv[:3]).all() and np.isfinite(targets[:3]).all(), (term, trunc, adv)
+    clean = np.where(np.isnan(r), 0.0, r)[:3]  # what the episode before the boundary sees, NaN or not
+    expected = gae_loop(clean, v[:3], args[2][:3], args[3][:3], np.zeros(1), 0.97, 0.9)[:, 0]
+    np.testing.assert_allclose(adv[:3], expected, rtol=1e-5, atol=1e-6)
+    assert np.isnan(adv[4])  # the bad step itself stays visible (its minibatch is skipped)
+  v_nan = v.copy()
+  v_nan[3] = np.nan  # the first value of the next episode, past a termination at t=2
+  args = (np.ones((6, 1)), v_nan, np.array([0, 0, 1, 0, 0, 0], float)[:, None], np.zeros((6, 1)), np.ones(1))
+  adv, _ = losses.compute_gae(*(jnp.asarray(x, jnp.float32) for x in args), 0.97, 0.9)
+  assert np.isfinite(np.asarray(adv)[:3]).all()
+
+
 def test_ppo_objective_equals_hand_computed_values():
   new_logp = jnp.array([0.0, np.log(1.5), np.log(0.5)])
   old_logp = jnp.zeros(3)

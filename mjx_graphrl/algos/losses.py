@@ -62,12 +62,15 @@ def compute_gae(rewards: jax.Array, values: jax.Array, terminations: jax.Array, 
   """
   next_values = jnp.concatenate([values[1:], last_value[None]], axis=0)
   keep = 1.0 - truncations
-  deltas = (rewards + gamma * (1.0 - terminations) * next_values - values) * keep
+  # where, not products: 0 * NaN is NaN, and one non-finite reward or value would then leak back
+  # across the episode boundary into every earlier step of that env (and skip all their minibatches).
+  bootstrap = jnp.where(terminations > 0, 0.0, gamma * next_values)
+  deltas = jnp.where(keep > 0, rewards + bootstrap - values, 0.0)
   continues = gamma * gae_lambda * (1.0 - terminations) * keep
 
   def backward(acc, xs):
     delta, cont = xs
-    acc = delta + cont * acc
+    acc = delta + jnp.where(cont > 0, cont * acc, 0.0)
     return acc, acc
 
   _, advantages = jax.lax.scan(backward, jnp.zeros_like(last_value), (deltas, continues), reverse=True)
