@@ -201,6 +201,19 @@ def test_a_skipped_minibatch_leaves_the_update_metrics_finite():
   assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
 
 
+def test_minibatches_masked_by_the_kl_stop_are_not_counted_as_skipped():
+  """skipped_updates counts updates refused for non-finite loss or gradients; a non-finite minibatch
+  after the KL stop would not have been applied anyway (it once counted, as if refused for its NaN)."""
+  env = CueProbe(length=1, nan_reward=0.01)
+  _, free, _ = train_probe(env, "mlp", updates=1)  # same params, same rollout: the same NaN minibatches
+  _, stopped, _ = train_probe(env, "mlp", updates=1, target_kl=1e-9)
+  steps = PROBE["update_epochs"] * PROBE["num_minibatches"]
+  assert 0 < int(free["skipped_updates"][0]) < steps, free["skipped_updates"]
+  applied = float(stopped["epochs_run"][0]) * PROBE["num_minibatches"]
+  assert applied < steps - int(free["skipped_updates"][0])  # the stop masked some finite minibatches too
+  assert int(stopped["skipped_updates"][0]) < int(free["skipped_updates"][0])
+
+
 def test_annealed_learning_rate_counts_scheduled_steps_not_applied_ones():
   env = CueProbe(length=1)
   updates, per_update = 4, PROBE["update_epochs"] * PROBE["num_minibatches"]

@@ -252,6 +252,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
 
   def sgd_step(stats, carry, batch, step):
     params, opt_state, stop, skipped = carry
+    masked = stop  # by an earlier minibatch's KL: not applied whatever it holds, so not counted as skipped
     (loss, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, stats, batch)
     updates, new_opt = optimizer.update(grads, opt_state, params)
     if lr_at:  # adam(1.0) scaled by the rate of this step (adam is linear in its rate)
@@ -266,7 +267,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(apply, a, b), new, old)  # noqa: E731
     params, opt_state = pick(optax.apply_updates(params, updates), params), pick(new_opt, opt_state)
     metrics = {**metrics, "loss": loss, "applied": apply.astype(jnp.float32), "logged": logged.astype(jnp.float32)}
-    return (params, opt_state, stop, skipped + (~finite).astype(jnp.int32)), metrics
+    return (params, opt_state, stop, skipped + (~finite & ~masked).astype(jnp.int32)), metrics
 
   def update(state: PPOState):
     key, k_roll, k_perm = jax.random.split(state.key, 3)
