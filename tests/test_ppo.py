@@ -214,6 +214,19 @@ def test_minibatches_masked_by_the_kl_stop_are_not_counted_as_skipped():
   assert int(stopped["skipped_updates"][0]) < int(free["skipped_updates"][0])
 
 
+def test_the_observation_statistics_count_each_rollout_observation_once():
+  """They start empty (the first rollout sees raw inputs) and fold in each update's observations: once
+  seeded with the reset observations, features constant at reset had variance 0 (clipped to +-10 in the
+  first update), and those observations were counted a second time in the first rollout."""
+  fns = probe_fns(CueProbe(length=1), "mlp", updates=2, normalize_observations=True)
+  state = jax.jit(fns.init)(jax.random.PRNGKey(0))
+  assert {k: float(s.count) for k, s in state.obs_stats.items()} == {k: 0.0 for k in state.obs_stats}
+  rows = {k: np.prod(state.env_state.obs[k].shape[:-1]) for k in state.obs_stats}  # envs (x nodes) per step
+  state, _ = jax.jit(fns.update)(state)
+  steps = PROBE["unroll_length"] * PROBE["num_unrolls"]
+  assert {k: float(s.count) for k, s in state.obs_stats.items()} == {k: float(steps * rows[k]) for k in rows}
+
+
 def test_annealed_learning_rate_counts_scheduled_steps_not_applied_ones():
   env = CueProbe(length=1)
   updates, per_update = 4, PROBE["update_epochs"] * PROBE["num_minibatches"]

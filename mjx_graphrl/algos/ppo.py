@@ -189,9 +189,11 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     one_obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)
     params = policy.init(k_params, one_obs)
     zero = jnp.zeros((), jnp.int32)
-    # Seed the normalizer with the first observations so that the first update already acts on
-    # normalized inputs (as every later one does).
-    stats = norm.update_stats(norm.init_stats(one_obs), env_state.obs)
+    # Empty statistics: the first rollout sees raw inputs (normalize is the identity at count 0), as
+    # Brax's. Seeding them with the reset observations gave features constant at reset a variance of 0,
+    # so every later value of those was clipped to +-10 in the first update; and the first rollout's
+    # statistics then counted the reset observations twice.
+    stats = norm.init_stats(one_obs)
     return PPOState(params, optimizer.init(params), stats, env_state,
                     shard(batched_hidden(num_envs)), shard(jnp.zeros((num_envs,))), key, zero, zero)
 
