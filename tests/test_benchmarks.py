@@ -155,7 +155,7 @@ def test_scaling_writes_each_run_row_when_it_finishes(tmp_path, monkeypatch):
   assert row["devices"] == 1 and row["speedup"] == 1.0 and row["device"] == "cpu"
 
 
-def test_scaling_summary_leaves_out_the_compile_chunk_and_warns_when_there_is_no_other(capsys):
+def test_scaling_summary_leaves_out_the_first_chunk_and_warns_when_there_is_no_other(capsys):
   from mjx_graphrl.benchmarks.scaling import summarize
 
   chunk = lambda rate, s: {"updates": 2, "env_steps": 10, "eval_return": 1.0, "env_steps_per_s": rate, "chunk_s": s}

@@ -20,7 +20,7 @@ from mjx_graphrl.algos.ppo_run import run_ppo
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
 SMALL = {"num_envs": 8, "unroll_length": 5, "num_unrolls": 2, "num_minibatches": 4, "update_epochs": 2,
          "eval_envs": 4, "distribution": "normal", "reward_scaling": 1.0}
-TIMING = ("env_steps_per_s", "chunk_s", "wall_s")
+TIMING = ("env_steps_per_s", "chunk_s", "eval_s", "wall_s")
 
 
 def read_rows(path):
@@ -68,6 +68,40 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, logged, cu
     for k in a:
       if k not in TIMING:
         assert a[k] == b[k], (k, a[k], b[k])
+
+
+def test_the_logged_rate_is_training_alone_not_the_evaluation_after_it(tmp_path, monkeypatch):
+  """env_steps_per_s once divided by the chunk's whole wall, evaluation (and the wait for XLA) included:
+  a rate too low by as much as the evaluation took, where Brax's and our benchmarks' are training's."""
+  from mjx_graphrl.algos import ppo_run
+
+  compile_ahead = ppo_run.compile_ahead
+
+  class SlowEvaluation:  # the evaluation's executable, taking 0.5 s more each call
+    def __init__(self, future):
+      self.future = future
+
+    def done(self):
+      return self.future.done()
+
+    def result(self):
+      exe = self.future.result()
+      return lambda *args: (time.sleep(0.5), exe(*args))[1]
+
+  def slow_eval(pool, jitted, *args):
+    future = compile_ahead(pool, jitted, *args)
+    return future if isinstance(args[-1], int) else SlowEvaluation(future)  # chunks take (state, updates)
+
+  monkeypatch.setattr(ppo_run, "compile_ahead", slow_eval)
+  config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
+  run_ppo(tmp_path, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
+  ends = [r for r in read_rows(tmp_path / "metrics.csv") if r["eval_length"]]
+  assert len(ends) == 2
+  for r in ends:
+    chunk_s, eval_s, rate = float(r["chunk_s"]), float(r["eval_s"]), float(r["env_steps_per_s"])
+    assert eval_s >= 0.5 > chunk_s, r
+    assert rate == pytest.approx(2 * 80 / chunk_s, rel=1e-9)  # 2 updates of 80 env steps, 1 seed
+  assert float(ends[-1]["wall_s"]) >= sum(float(r["chunk_s"]) + float(r["eval_s"]) for r in ends)
 
 
 def test_resuming_a_finished_run_says_there_is_nothing_to_train(tmp_path, capsys):

@@ -156,7 +156,6 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     eval_exe = compile_ahead(pool, evaluate, state, eval_keys)
     try:
       for bound in bounds:
-        t_chunk = time.perf_counter()
         future = chunk_exe[bound - done_updates]
         compiling = not future.done()
         if compiling:
@@ -169,14 +168,19 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
           break
         if compiling or not last:
           bar.set_postfix_str("training", refresh=True)
+        # The rate is training's alone (as Brax's): neither the wait for XLA nor the evaluation after it.
+        t_train = time.perf_counter()
         state, metrics = wait_ready(exe(state))  # Ctrl-C answered meanwhile
+        chunk_s = time.perf_counter() - t_train
+        t_eval = time.perf_counter()
         ev = multihost.to_host(wait_ready(eval_exe.result()(state, eval_keys)))
+        eval_s = time.perf_counter() - t_eval
         metrics = multihost.to_host(metrics)
-        chunk_s = time.perf_counter() - t_chunk
         rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
         done_updates = bound
-        last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s,
-                          time.perf_counter() - t0)
+        last = _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update,
+                          {"env_steps_per_s": rate, "chunk_s": chunk_s, "eval_s": eval_s,
+                           "wall_s": time.perf_counter() - t0})
         checkpoint.save(ckpt_dir, done_updates, state, keep=2)
         save_policy(run_dir, done_updates, state)
         bar.update(int(metrics["update"].shape[0]) * steps_per_update)
@@ -232,9 +236,10 @@ def load_policy(path: str | Path, config: PPOConfig, env, policy):
   return state.params, state.obs_stats
 
 
-def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, chunk_s, wall) -> dict:
+def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, timing: dict) -> dict:
   """metrics [U, S] per update of this chunk (seeds S) and eval [S]: one CSV row per update (seed
-  means) with the evaluation on the chunk's last row. Returns that last row."""
+  means) with the evaluation and `timing` (env_steps_per_s and chunk_s of the jitted chunk alone, eval_s
+  of its evaluation, wall_s since the loop began) on the chunk's last row. Returns that last row."""
   num = metrics["update"].shape[0]
   rows = []
   for i in range(num):
@@ -242,10 +247,10 @@ def _log_chunk(csv, writer, metrics, ev, done_updates, steps_per_update, rate, c
     for k, v in metrics.items():
       if k != "update":
         row[k] = float(np.nanmean(v[i])) if np.isfinite(v[i]).any() else float("nan")
-    row.update({"eval_return": float("nan"), "env_steps_per_s": float("nan"), "wall_s": float("nan")})
+    row.update({"eval_return": float("nan"), **{k: float("nan") for k in timing}})
     rows.append(row)
   rows[-1].update({"eval_return": float(np.mean(ev["eval_return"])), "eval_length": float(np.mean(ev["eval_length"])),
-                   "env_steps_per_s": rate, "chunk_s": chunk_s, "wall_s": wall})
+                   **timing})
   for s, r in enumerate(np.atleast_1d(ev["eval_return"])):
     rows[-1][f"eval_return_seed{s}"] = float(r)
   if csv:  # process 0 only

@@ -9,8 +9,9 @@ Each device count d runs train.py in its own process that sees only the first d 
 algo.num_envs = d x --envs-per-device and the same total env steps. The d-device run evaluates
 --evals / d times, so that each of its jitted chunks holds as many updates, of the same work per
 device, as a chunk of the 1-device run: on a host without a bottleneck the chunks take equally long.
-Per run: steady env-steps/s (median over the chunks after the first, which waits on compilation),
-median seconds per update (a chunk, evaluation included, over its updates), the process's wall time
+Per run: steady env-steps/s (median over the chunks after the first, whose first calls on a GPU run
+slowly; metrics.csv's rates and chunk times are the jitted chunks' alone, neither compile nor
+evaluation), median seconds per update (a chunk over its updates), the process's wall time
 and the final evaluation return. Against 1 device: `speedup` (target >= 0.9 d) and `update_time_ratio`
 (target <= 1.1). `--plot` overlays the return curves over env steps.
 """
@@ -53,8 +54,8 @@ def read_chunks(metrics_csv: Path) -> list[dict]:
 def summarize(chunks: list[dict]) -> dict:
   """Steady rate and seconds per update from the chunks after the first (all of them if only one)."""
   steady = chunks[1:] or chunks
-  if len(chunks) < 2:  # its one chunk waited on the compile: the rate is no steady rate
-    print("warning: a run of one chunk: its rate includes the compile; give more --timesteps or --evals",
+  if len(chunks) < 2:  # its one chunk ran the program's first calls: its rate is no steady rate
+    print("warning: a run of one chunk: its rate is a first chunk's; give more --timesteps or --evals",
           file=sys.stderr, flush=True)
   return {"chunks": len(chunks), "steady_steps_per_s": statistics.median(c["env_steps_per_s"] for c in steady),
           "update_s": statistics.median(c["chunk_s"] / c["updates"] for c in steady),
