@@ -104,6 +104,18 @@ def test_the_logged_rate_is_training_alone_not_the_evaluation_after_it(tmp_path,
   assert float(ends[-1]["wall_s"]) >= sum(float(r["chunk_s"]) + float(r["eval_s"]) for r in ends)
 
 
+@pytest.mark.parametrize("updates,evals", [(10, 6), (20, 15), (100, 40), (30, 20), (4, 2), (7, 7), (2, 5), (9, 1)])
+def test_a_run_evaluates_num_evals_times_in_chunks_of_two_sizes_at_most(updates, evals):
+  """As the README says: chunks from one evaluation to the next, algo.num_evals of them (as many as
+  there are updates at most); one size once made 10 updates with num_evals=6 evaluate 5 times."""
+  from mjx_graphrl.algos.ppo_run import _eval_boundaries
+
+  bounds = _eval_boundaries(updates, evals)
+  sizes = np.diff([0, *bounds])
+  assert len(bounds) == min(updates, evals) and bounds[-1] == updates and (sizes >= 1).all()
+  assert sizes.max() - sizes.min() <= 1  # two compiled chunk lengths at most
+
+
 def test_resuming_a_finished_run_says_there_is_nothing_to_train(tmp_path, capsys):
   config = PPOConfig(**SMALL, total_timesteps=2 * 80, num_evals=5)
   run = tmp_path / "run"

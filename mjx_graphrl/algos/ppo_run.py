@@ -5,7 +5,7 @@ process 0 alone writes metrics, TensorBoard and the progress bar."""
 
 from __future__ import annotations
 
-import math
+import itertools
 import os
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -32,10 +32,11 @@ def seed_keys(seed: int, num_seeds: int) -> jax.Array:
 
 
 def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
-  """Update counts after which to evaluate: chunks of one size (a shorter last one), so that the
-  jitted chunk compiles at most twice."""
-  size = math.ceil(num_updates / min(num_evals, num_updates))
-  return [*range(size, num_updates, size), num_updates]
+  """Update counts after which to evaluate: min(num_evals, num_updates) of them, the chunks between
+  of two sizes at most (the longer ones first), so that the jitted chunk compiles at most twice."""
+  evals = min(num_evals, num_updates)
+  size, longer = divmod(num_updates, evals)
+  return list(itertools.accumulate([size + 1] * longer + [size] * (evals - longer)))
 
 
 # jaxlib 0.10.2's batched LAPACK kernels (MJX's solver factors each env's matrix with one) split a
