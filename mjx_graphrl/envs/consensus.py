@@ -288,7 +288,8 @@ class ConsensusEnv(Env):
       "disagreement": dis, "d": jnp.nan_to_num(seed_stop_quantity(positions)),
       "consensus_time": consensus_time, "control": jnp.nan_to_num(control),
     }
-    # truncation: the episode hit its time limit (not a failure), so RL bootstraps its value.
+    # truncation: the episode hit its time limit (not a failure): PPO gives that step no advantage
+    # rather than a target of its reward alone (losses.compute_gae).
     info = {**state.info, "steps": steps, "consensus_time": consensus_time,
             "truncation": (timeout & finite).astype(jnp.float32)}
     return state.replace(pipeline_state=s, obs=self._obs(s), reward=reward, done=done,

@@ -19,8 +19,10 @@ class AutoReset(Env):
   """Wraps a single env: `step` returns the reset state (with fresh key) where `done`.
 
   reward, done, metrics and info["truncation"] stay those of the step that ended the episode, as in
-  Brax, so that the terminal transition is learned from (bootstrapped where it was only a time limit)
-  and logged; obs, pipeline_state and the rest of info are the new episode's.
+  Brax, so that a failure's transition is learned from (its value target is its reward alone) and
+  every end is logged; a step that only hit the time limit carries no advantage (its final
+  observation is replaced by the reset, so there is nothing to bootstrap from: `losses.compute_gae`);
+  obs, pipeline_state and the rest of info are the new episode's.
   The new episode comes from `env.restart(state)`: a true reset for the swarm and the creatures
   (random topologies and initial states stay varied; their resets are cheap), Brax's stored first
   state for Brax's envs (`envs/brax_adapter.py`).
