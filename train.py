@@ -174,7 +174,7 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   method = config.mode if algo_name == "imitation" else (preset or algo_name)  # dagger or bc; ppo or ppo_thesis
   default_dir = f"runs/{env_label(env_name, env_cfg)}-{policy_name}-{method}-{time.strftime('%Y%m%d-%H%M%S')}"
   run_dir = Path(raw.get("run_dir") or raw.get("resume") or default_dir)
-  if not raw.get("resume"):
+  if not raw.get("resume") or run_dir.resolve() != Path(raw["resume"]).resolve():  # resume=A run_dir=B: B too
     check_fresh_run_dir(run_dir, algo_name)
   check_output_path(run_dir, "run_dir", directory=True)
   try:

@@ -104,6 +104,12 @@ def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
   assert result.stderr.strip() == (f"error: run_dir {run} already holds a run (checkpoints, metrics.csv): add "
                                    f"resume={run} to continue it, delete it, or choose another run_dir")
   assert not (run / "config.yaml").exists() and (run / "metrics.csv").read_text() == "update\n32\n"
+  other = tmp_path / "other"  # resume=<a run> run_dir=<another run>: this run's checkpoints would mix with that's
+  (other / "checkpoints" / "8").mkdir(parents=True)
+  result = train("algo=ppo", f"resume={run}", f"run_dir={other}", timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == (
+    f"error: run_dir {other} already holds a run (checkpoints): add resume={other} to continue it, delete it, "
+    "or choose another run_dir"), result.stderr
   result = train(f"run_dir={run}", timeout=120)  # imitation has no resume
   assert result.stderr.strip().endswith("already holds a run (checkpoints, metrics.csv): delete it, or choose "
                                         "another run_dir"), result.stderr
