@@ -102,6 +102,22 @@ def test_non_finite_updates_are_skipped_and_params_stay_finite():
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+class PartlyNaNExpert(ConsensusEnv):  # a NaN label at every other step
+  def expert_action(self, state):
+    action = super().expert_action(state)
+    return jnp.where(state.info["steps"] % 2 == 1, jnp.nan, action)
+
+
+def test_the_logged_loss_is_the_mean_of_the_applied_steps():
+  """One skipped SGD step's NaN once made the iteration's logged loss NaN, though the others trained."""
+  env = PartlyNaNExpert(make_env("consensus", num_robots=4).config)
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=8, batch_size=1, mode="bc")
+  init, update, _ = make_imitation(config, env, make_policy("gcn", env, hidden_size=8))
+  _, metrics = jax.jit(update)(init(jax.random.PRNGKey(0)))
+  assert 0 < int(metrics["skipped_updates"]) < 8, metrics["skipped_updates"]
+  assert np.isfinite(float(metrics["loss"])) and float(metrics["loss"]) > 0
+
+
 def test_imitation_needs_an_expert():
   class NoExpert:
     has_expert = False

@@ -178,7 +178,7 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
       finite = jnp.isfinite(loss) & jnp.all(jnp.array(
         [jnp.all(jnp.isfinite(g)) for g in jax.tree_util.tree_leaves(grads)]))
       keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
-      return (keep(new_params, params), keep(new_opt, opt_state), skipped + (~finite)), loss
+      return (keep(new_params, params), keep(new_opt, opt_state), skipped + (~finite)), (loss, finite)
     (params, opt_state, skipped), losses = jax.lax.scan(
       sgd_step, (params, opt_state, jnp.zeros((), jnp.int32)), jax.random.split(key, config.sgd_steps))
     return params, opt_state, skipped, losses
@@ -188,10 +188,12 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
     beta = beta_schedule(config, state.iteration)
     env_state, (transitions, dis) = collect(state.params, state.env_state, beta, k_collect)
     buffer = insert(state.buffer, transitions)
-    params, opt_state, skipped, losses = fit(state.params, state.opt_state, buffer, k_fit)
+    params, opt_state, skipped, (losses, applied) = fit(state.params, state.opt_state, buffer, k_fit)
     new = ImitationState(params, opt_state, env_state, buffer, key, state.iteration + 1,
                          state.skipped + skipped)
-    metrics = {"iteration": new.iteration, "loss": jnp.mean(losses), "final_loss": losses[-1],
+    # The mean over the SGD steps applied (a skipped step's NaN would make it NaN; NaN if all were skipped).
+    mean_loss = jnp.sum(jnp.where(applied, losses, 0.0)) / jnp.sum(applied)
+    metrics = {"iteration": new.iteration, "loss": mean_loss, "final_loss": losses[-1],
                "beta": beta, "rollout_disagreement": jnp.mean(dis), "buffer_size": buffer.size,
                "skipped_updates": new.skipped}
     return new, metrics
