@@ -363,8 +363,27 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   shutil.rmtree(full / "policy")
   train(tmp_path / "full", need_policy=False)
   assert f"reusing {full} (complete)" in capsys.readouterr().out and not (full / "checkpoints").exists()
+  before = (full / "metrics.csv").read_text()
+  train(tmp_path / "full")  # trained again, and the old run kept aside (it was deleted without a word)
+  aside = full.with_name(f"{full.name}.replaced-1")
+  out = capsys.readouterr().out
+  assert "reusing" not in out and (full / "checkpoints" / "4").is_dir()
+  assert f"training {full} from scratch: it held a run with no saved policy, which this study reads, now kept " \
+         f"as {aside}" in out
+  assert (aside / "metrics.csv").read_text() == before
+
+  # A config.yaml from before a PPOConfig field was added (here: without target_kl, at its default) is the
+  # same config still: reused, not retrained (each new field once retrained every study's runs).
+  import yaml
+  saved = yaml.safe_load((full / "config.yaml").read_text())
+  assert saved["algo"].pop("target_kl") == PPOConfig.target_kl
+  (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
   train(tmp_path / "full")
-  assert "reusing" not in capsys.readouterr().out and (full / "checkpoints" / "4").is_dir()
+  assert f"reusing {full} (complete)" in capsys.readouterr().out
+  saved["algo"]["num_minibatches"] = 2  # another value of a field the run has: other settings
+  (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
+  train(tmp_path / "full")
+  assert "it held a run with other settings, now kept as" in capsys.readouterr().out
 
 
 def test_eval_curve_keeps_an_evaluation_where_one_seed_is_not_finite(tmp_path):

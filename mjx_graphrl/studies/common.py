@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import math
 import warnings
@@ -164,6 +165,15 @@ def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dic
                  "run_dir": None})
 
 
+def same_config(saved: dict, config: dict, algo) -> bool:
+  """Whether a run's saved config.yaml (`saved`) is `config` (run_config's): a PPOConfig field added
+  since the run was trained, at its default value, still matches (else each new field would retrain
+  every study's runs)."""
+  added = {f.name for f in dataclasses.fields(algo) if f.name not in saved.get("algo", {})
+           and f.default is not dataclasses.MISSING and _plain(f.default) == config["algo"][f.name]}
+  return saved == {**config, "algo": {k: v for k, v in config["algo"].items() if k not in added}}
+
+
 def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo,
               seed: int, need_policy: bool = True) -> PPORun:
   """Train `algo.num_seeds` seeds of (env, policy) in one vmapped `run_ppo`, into runs_dir/<env>-<policy>/.
@@ -173,7 +183,8 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   its final checkpoint or final policy/ is there (results copied without checkpoints, to save space,
   keep policy/), resumed from its latest checkpoint when the run stopped part-way. need_policy=False
   (studies that read only metrics.csv) also reuses a run whose metrics reached the last update with
-  neither left. Any other run directory is trained again from scratch.
+  neither left. Any other run directory is trained again from scratch, an old run that trained kept as
+  <env>-<policy>.replaced-<n>/ (a line says why it was not reused).
   """
   import shutil
 
@@ -184,7 +195,8 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   run_dir = Path(runs_dir) / f"{env}-{policy}"
   config = run_config(env, env_overrides, policy, policy_overrides, algo, seed)
   text = yaml.safe_dump(config, sort_keys=False)
-  same = (run_dir / "config.yaml").is_file() and (run_dir / "config.yaml").read_text() == text
+  same = (run_dir / "config.yaml").is_file() and same_config(yaml.safe_load((run_dir / "config.yaml").read_text()),
+                                                             config, algo)
   latest = checkpoint.latest(run_dir / "checkpoints") if same else None
   done = int(latest.name) if latest is not None else 0
   finished = same and logged_updates(run_dir) == algo.num_updates
@@ -196,6 +208,13 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   if 0 < done < algo.num_updates:
     print(f"resuming {run_dir} from update {done} of {algo.num_updates}", flush=True)
   else:
+    if (run_dir / "metrics.csv").is_file():  # a run that trained: say why it is not reused, and keep it
+      why = ("other settings" if not same else
+             "no saved policy, which this study reads" if finished else "no checkpoint to resume from")
+      names = (run_dir.with_name(f"{run_dir.name}.replaced-{n}") for n in itertools.count(1))
+      aside = next(p for p in names if not p.exists())
+      run_dir.rename(aside)
+      print(f"training {run_dir} from scratch: it held a run with {why}, now kept as {aside}", flush=True)
     shutil.rmtree(run_dir, ignore_errors=True)
     run_dir.mkdir(parents=True)
     (run_dir / "config.yaml").write_text(text)
