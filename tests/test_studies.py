@@ -311,16 +311,21 @@ def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, m
 
   figs = []
   monkeypatch.setattr(common, "save", lambda fig, path: figs.append(fig))
-  timed = {"ratio": 1.2, "ratio_low": 1.0, "ratio_high": 1.4}
-  untimed = {"ratio": None, "ratio_low": None, "ratio_high": None}  # as results.json stores NaN
-  cells = [{"topology": "complete", "N": 6, **{m: timed for m in study.METHODS}},
-           {"topology": "line", "N": 100, **{m: (untimed if m == "ppo" else timed) for m in study.METHODS}}]
+  timed = {"ratio": 1.2, "ratio_low": 1.0, "ratio_high": 1.4, "reached": 1.0}
+  untimed = {"ratio": None, "ratio_low": None, "ratio_high": None, "reached": 0.0}  # as results.json stores NaN
+  cells = [{"topology": "complete", "N": 6, "expert_reached": 1.0, **{m: timed for m in study.METHODS}},
+           {"topology": "line", "N": 100, "expert_reached": 1.0,
+            **{m: (untimed if m == "ppo" else timed) for m in study.METHODS}},
+           # where the expert never reached consensus, a method that did once read "none reached" too
+           {"topology": "cycle", "N": 20, "expert_reached": 0.0,
+            **{m: ({**untimed, "reached": 1.0} if m == "ppo" else untimed) for m in study.METHODS}}]
   study.plot_generalization({"cells": cells}, tmp_path / "g.png")
   ax = figs[0].axes[0]
   heights = sorted(round(c.get_height(), 6) for bars in ax.containers if hasattr(bars, "patches")
                    for c in bars.patches)
   assert heights == [1.2] * (2 * len(study.METHODS) - 1)
-  assert [t.get_text() for t in ax.texts] == ["none reached"]
+  assert [t.get_text() for t in ax.texts] == ["neither reached", "neither reached",  # dagger's, bc's
+                                              "none reached", "expert never reached"]  # ppo's
 
 
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}

@@ -260,6 +260,15 @@ def _figures(out: Path, grid: dict, k: int, losses: dict, results: dict) -> None
   common.save(fig, out / "imitation_loss.png")
 
 
+def untimed_label(cell: dict, method: str) -> str:
+  """Why a cell of the generalization figure has no ratio for `method`: the expert or the method never
+  reached consensus there, or no episode where both did ("none reached" once said so of a method that
+  reached it in every episode where the expert never did)."""
+  if not cell["expert_reached"]:
+    return "expert never reached" if cell[method]["reached"] else "neither reached"
+  return "none reached" if not cell[method]["reached"] else "no common episode"
+
+
 def plot_generalization(results: dict, path: Path) -> None:
   """Bars of each method's consensus time / the expert's per cell, with their intervals; a cell where
   no episode was timed gets no bar (not a zero-height one, which would read as the best ratio)."""
@@ -273,8 +282,8 @@ def plot_generalization(results: dict, path: Path) -> None:
     at = x + (i - 1) * 0.27
     timed = np.isfinite(mean)
     ax.bar(at[timed], mean[timed], 0.27, yerr=np.nan_to_num(err[:, timed]), capsize=2, color=f"C{i}", label=m)
-    for xi in at[~timed]:
-      ax.text(xi, 0.05, "none reached", rotation=90, fontsize=5, color=f"C{i}", ha="center", va="bottom")
+    for xi, c in zip(at[~timed], [c for c, t in zip(cells, timed) if not t]):
+      ax.text(xi, 0.05, untimed_label(c, m), rotation=90, fontsize=5, color=f"C{i}", ha="center", va="bottom")
   ax.axhline(1.0, color="k", lw=0.8)
   ax.axhline(TARGET_RATIO, color="r", lw=0.8, ls="--", label=f"{TARGET_RATIO}x expert")
   ax.set_xticks(x, [f"{c['topology']}\nN={c['N']}" for c in cells], fontsize=7)
