@@ -66,7 +66,10 @@ def test_claim_verdict():
   wide = np.array([0.0, 6.0, 12.0])  # mean 6, interval wider than the gap to b's mean 2
   assert claim_verdict(wide, b) == "not significant (intervals overlap)"
   assert claim_verdict(b, wide) == "not supported (means in the other order; intervals overlap)"
-  assert claim_verdict(np.array([np.nan, 1.0]), b) == "no finite returns"
+  assert claim_verdict(np.array([np.nan, np.nan]), b) == "no finite returns"
+  # one non-finite seed is left out, as in the table's mean and interval (it once made the verdict
+  # "no finite returns" beside a finite mean)
+  assert claim_verdict(np.array([10.0, np.nan, 11.0, 12.0]), b) == "holds"
 
 
 def test_transfer(tmp_path):

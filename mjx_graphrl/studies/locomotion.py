@@ -88,8 +88,9 @@ def _separated(above: np.ndarray, below: np.ndarray) -> bool:
 
 
 def claim_verdict(winner: np.ndarray, loser: np.ndarray) -> str:
-  """Whether "winner beats loser" holds on final returns per seed [S] each (see the module docstring)."""
-  wm, lm = float(np.mean(winner)), float(np.mean(loser))
+  """Whether "winner beats loser" holds on final returns per seed [S] each (see the module docstring).
+  Non-finite seeds are left out, as in the table's means and intervals (mean_ci)."""
+  wm, lm = float(common.mean_ci(winner)[0]), float(common.mean_ci(loser)[0])
   if not (np.isfinite(wm) and np.isfinite(lm)):
     return "no finite returns"
   if wm > lm:
