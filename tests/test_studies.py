@@ -294,6 +294,10 @@ def test_ratio_ci_brackets_the_ratio_of_means_and_needs_a_positive_denominator()
   assert ratio_ci(zero, scratch) == (low, high)  # seeded: the same interval each time
   assert ratio_ci(zero, -scratch) == (pytest.approx(np.nan, nan_ok=True),) * 2  # no positive denominator
   assert np.isnan(ratio_ci(zero[:1], scratch)[0])
+  # transfer's gcn legged6 -> legged10 at CPU size: one from-scratch seed of -46 gives 3.9% of resamples a
+  # mean <= 0, more than the 2.5% tail: no bounded 95% interval (it once read [82%, 305%])
+  assert np.isnan(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7])).all()
+  assert np.isfinite(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7], level=0.9)).all()  # 5% tail
 
 
 def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():
