@@ -166,6 +166,8 @@ def test_a_report_names_the_flags_that_changed_its_scale():
                              transfers=(("legged6", "legged18"), ("legged6", "legged10")))
   assert line == ("Not the scale's own settings: run with `--seeds 3 --timesteps 500000 --ppo-set num_envs=128 "
                   "num_unrolls=4 --policies gcn --transfers legged6:legged18,legged6:legged10`.")
+  assert overrides_note(seed=0) == [] and overrides_note(seed=5)[0] == (  # --seed once went unsaid
+    "Not the scale's own settings: run with `--seed 5`.")
 
 
 def test_ctrl_c_gives_one_line_and_exit_130(tmp_path):

@@ -81,11 +81,12 @@ def _plain(value):
   return value
 
 
-def overrides_note(seeds=None, timesteps=None, ppo_set=None, **named) -> list[str]:
+def overrides_note(seeds=None, timesteps=None, ppo_set=None, seed: int = 0, **named) -> list[str]:
   """Markdown lines naming the command-line flags that changed the scale's settings ([] if none), so
   that a report of a smaller (or other) study never reads as the scale's own. `named`: other flags,
   e.g. policies=("gcn",) or transfers=(("legged6", "legged18"),)."""
   flags = [f"--seeds {seeds}"] if seeds is not None else []
+  flags += [f"--seed {seed}"] if seed else []
   flags += [f"--timesteps {timesteps}"] if timesteps is not None else []
   flags += ["--ppo-set " + " ".join(f"{k}={v}" for k, v in ppo_set.items())] if ppo_set else []
   for name, value in named.items():

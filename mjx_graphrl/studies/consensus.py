@@ -178,7 +178,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
                                                   [(t, 6) for t in FIGURE_TOPOLOGIES]]
   grid = evaluate_grid(cells, all_params, all_stats, s.eval_envs, s.eval_steps, jax.random.PRNGKey(seed + 1))
 
-  rows, results = [], {"scale": scale, "seeds": s.seeds, "interval": "95% Student-t over seeds",
+  rows, results = [], {"scale": scale, "first_seed": seed, "seeds": s.seeds, "interval": "95% Student-t over seeds",
                        "imitation": dataclasses.asdict(s.imitation), "ppo": dataclasses.asdict(s.ppo),
                        "target_ratio": TARGET_RATIO, "cells": []}
   k = s.seeds
@@ -207,7 +207,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   results["target_verdict"] = verdict
   _figures(out, grid, k, losses, results)
   md = [f"# Swarm consensus (seed 000), scale `{scale}`", "",
-        *common.overrides_note(seeds, timesteps, ppo_set),
+        *common.overrides_note(seeds, timesteps, ppo_set, seed),
         (f"Seed 000's consensus network trained on N = 6 ({', '.join(TRAIN_ENV['topology'])} graphs) by DAgger and "
         f"BC ({s.imitation.num_iterations} iterations of {s.imitation.num_envs} x {s.imitation.rollout_length} "
         f"steps) and by PPO ({s.ppo.num_updates * s.ppo.steps_per_update:,} env steps), {s.seeds} seeds each. "

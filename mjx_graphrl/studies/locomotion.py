@@ -117,7 +117,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
   runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed,
                                     need_policy=False)
 
-  results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
+  results = {"scale": scale, "first_seed": seed, "algo": dataclasses.asdict(s.algo),
+             "interval": "95% Student-t over seeds",
              "runs": {}, "experiments": {}, "claims": []}
   # A creature that only stays upright earns healthy_reward per step: what is left is walking.
   bonus = {env: make_env(env, **env_over).config.healthy_reward for env, _ in pairs}
@@ -156,7 +157,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     claim_rows.append([key, text, verdict])
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
   md = [f"# Locomotion (seed 001), scale `{scale}`", "",
-        *common.overrides_note(seeds, timesteps, ppo_set, experiments=experiments),
+        *common.overrides_note(seeds, timesteps, ppo_set, seed, experiments=experiments),
         (f"PPO, {budget}, {s.algo.num_envs} envs per seed. Final return: mean over seeds of the last "
         "deterministic evaluation, with its 95% Student-t interval."), "",
         common.markdown_table(["experiment", "creature", "policy", "seeds", "final return [95% CI]",

@@ -115,7 +115,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         f"evaluation{'s' if evals != 1 else ''}", flush=True)
   runs, curves = common.train_pairs(out / "runs", pairs, env_over, policy_over, s.algo, seed)
 
-  results = {"scale": scale, "algo": dataclasses.asdict(s.algo), "interval": "95% Student-t over seeds",
+  results = {"scale": scale, "first_seed": seed, "algo": dataclasses.asdict(s.algo),
+             "interval": "95% Student-t over seeds",
              "target_ratio": TARGET_RATIO, "transfers": []}
   rows = []
   from tqdm.auto import tqdm
@@ -172,7 +173,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
 
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
   md = [f"# Zero-shot size transfer, scale `{scale}`", "",
-        *common.overrides_note(seeds, timesteps, ppo_set, policies=policies, transfers=transfers),
+        *common.overrides_note(seeds, timesteps, ppo_set, seed, policies=policies, transfers=transfers),
         (f"PPO, {budget}, for every run (sources and from-scratch targets alike). Returns: mean over seeds of "
         "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean "
         "(only where that is positive) [95% bootstrap interval, seeds resampled]. "
