@@ -9,6 +9,7 @@ import signal
 import sys
 import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 
 
 class StopRequest:
@@ -89,3 +90,20 @@ def run_command(main, *args) -> None:
   if code == 130:
     exit_skipping_teardown(code)
   sys.exit(code)
+
+
+def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
+  """Start tracing and compiling `jitted` for `args` on a worker thread: a Future of the executable
+  (called without its static args). XLA compiles outside the GIL, so the evaluation's and the last
+  chunk's compiles overlap the first chunk's instead of adding to the wall time."""
+  return pool.submit(lambda: jitted.lower(*args).compile())
+
+
+def wait_compiled(future: Future, stop: StopRequest | None):
+  """compile_ahead's executable, or None once `stop` is requested while XLA still compiles it (which,
+  on a CPU, may take minutes: the run stops then rather than compile and run one more chunk)."""
+  while stop is not None and not future.done():
+    if stop.requested:
+      return None
+    time.sleep(0.005)
+  return future.result()

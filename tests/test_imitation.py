@@ -180,3 +180,33 @@ def test_consensus_table_shows_the_paired_ratio_and_dashes_for_none():
   assert "episodes both reached" in lines[0] and lines[0].count("|") == lines[2].count("|")
   assert lines[2].split("|")[3:6] == [" 2.00 (100%) ", " 1.00 (50%) ", " 1.50 "]
   assert lines[3].split("|")[4:6] == [" - ", " - "]
+
+
+def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_evaluate(tmp_path, monkeypatch, capsys):
+  """The chunk compiled in the main thread, where Ctrl-C waited for XLA, then for the chunk, then for the
+  evaluation of an untrained policy."""
+  import os
+  import signal
+  import threading
+  import time
+
+  from mjx_graphrl.algos import imitation_run
+
+  signalled = []
+
+  def slow_compile(pool, jitted, *args):  # the chunk's compile takes 6 s; SIGINT comes 0.3 s into it
+    signalled.append(time.perf_counter() + 0.3)
+    threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
+    return pool.submit(lambda: (time.sleep(6), jitted.lower(*args).compile())[1])
+
+  monkeypatch.setattr(imitation_run, "compile_ahead", slow_compile)
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4,
+                           num_iterations=3, eval_sizes=(4,), eval_topologies=("complete",), eval_envs=2,
+                           eval_steps=5)
+  result = imitation_run.run_imitation(tmp_path, 0, "consensus", {"num_robots": 4}, "gcn", {"hidden_size": 8},
+                                       config)
+  assert result["interrupted"] and result["rows"] == []
+  assert time.perf_counter() - signalled[0] < 3.0  # neither the 6 s compile, the chunk nor an evaluation
+  assert "nothing trained, nothing evaluated" in capsys.readouterr().out
+  assert not (tmp_path / "checkpoints").exists() and not (tmp_path / "eval.md").exists()
+

@@ -4,6 +4,7 @@ checkpoint, Ctrl-C, and the final expert-vs-policy evaluation table and figures.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -13,7 +14,7 @@ from mjx_graphrl import checkpoint, plots
 from mjx_graphrl.algos.evaluate import consensus_evaluation, format_consensus_table
 from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
 from mjx_graphrl.envs import make_env
-from mjx_graphrl.interrupt import StopRequest
+from mjx_graphrl.interrupt import StopRequest, compile_ahead, wait_compiled, wait_ready
 from mjx_graphrl.logger import CsvLogger, unstack
 from mjx_graphrl.policies import SIZE_TIED_POLICIES, make_policy
 
@@ -35,7 +36,8 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
 
   Writes metrics.csv, checkpoints/<iteration>/, eval.md, eval.csv, consensus.png and loss.png under
   run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics}. Ctrl-C stops
-  after the chunk in flight, saves a checkpoint and still evaluates what was learned (a second
+  after the chunk in flight (or at once while XLA compiles one), saves a checkpoint and still
+  evaluates what was learned; before the first chunk there is nothing to save or evaluate (a second
   Ctrl-C aborts).
   """
   run_dir = Path(run_dir)
@@ -59,11 +61,19 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   steps_per_iteration = config.num_envs * config.rollout_length
   history, last, t0 = [], {}, time.perf_counter()
   bar = tqdm(total=config.num_iterations, desc=f"imitation ({config.mode}) {policy_name}", unit="it")
+  per_chunk = config.iterations_per_chunk
+  lengths = {min(per_chunk, config.num_iterations), config.num_iterations % per_chunk} - {0}
+  # Compiled on worker threads, so that Ctrl-C is answered while XLA compiles (as in ppo_run).
+  pool = ThreadPoolExecutor(max_workers=len(lengths))
   with StopRequest() as stop:
+    compiled = {n: compile_ahead(pool, chunk, state, n) for n in lengths}
     try:
       while int(state.iteration) < config.num_iterations and not stop.requested:
-        length = min(config.iterations_per_chunk, config.num_iterations - int(state.iteration))
-        state, metrics = chunk(state, length)
+        length = min(per_chunk, config.num_iterations - int(state.iteration))
+        exe = wait_compiled(compiled[length], stop)
+        if exe is None:
+          break  # (said below, or by the summary)
+        state, metrics = wait_ready(exe(state))  # Ctrl-C answered meanwhile
         rows = unstack(jax.device_get(metrics))
         elapsed = time.perf_counter() - t0
         for row in rows:
@@ -77,8 +87,13 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
                         steps_s=f"{last['env_steps'] / elapsed:.3g}")
     finally:
       bar.close()
-      checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
+      pool.shutdown(wait=False, cancel_futures=True)
+      if int(state.iteration):
+        checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
   interrupted = stop.requested
+  if interrupted and not history:  # stopped before the first chunk: nothing learned, so nothing to evaluate
+    print(f"interrupted before the first chunk: nothing trained, nothing evaluated; run dir {run_dir}")
+    return {"rows": [], "metrics": {}, "interrupted": interrupted}
 
   if history:
     plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],

@@ -8,7 +8,7 @@ from __future__ import annotations
 import itertools
 import os
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -20,7 +20,7 @@ from mjx_graphrl import checkpoint, multihost
 from mjx_graphrl.algos.ppo import PPOConfig, device_sharding, make_train
 from mjx_graphrl.envs import env_label, make_env
 from mjx_graphrl.errors import ConfigError
-from mjx_graphrl.interrupt import StopRequest, wait_ready
+from mjx_graphrl.interrupt import StopRequest, compile_ahead, wait_compiled, wait_ready
 from mjx_graphrl.logger import CsvLogger, drop_rows_after
 from mjx_graphrl.policies import make_policy
 
@@ -68,23 +68,6 @@ def _runs_mujoco(env) -> bool:
   from mjx_graphrl.envs.brax_adapter import BraxEnv
 
   return hasattr(env, "mj_model") or isinstance(env, BraxEnv)
-
-
-def compile_ahead(pool: ThreadPoolExecutor, jitted, *args) -> Future:
-  """Start tracing and compiling `jitted` for `args` on a worker thread: a Future of the executable
-  (called without its static args). XLA compiles outside the GIL, so the evaluation's and the last
-  chunk's compiles overlap the first chunk's instead of adding to the wall time."""
-  return pool.submit(lambda: jitted.lower(*args).compile())
-
-
-def wait_compiled(future: Future, stop: StopRequest | None):
-  """compile_ahead's executable, or None once `stop` is requested while XLA still compiles it (which,
-  on a CPU, may take minutes: the run stops then rather than compile and run one more chunk)."""
-  while stop is not None and not future.done():
-    if stop.requested:
-      return None
-    time.sleep(0.005)
-  return future.result()
 
 
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
