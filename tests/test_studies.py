@@ -337,6 +337,20 @@ def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, m
                                               "none reached", "expert never reached"]  # ppo's
 
 
+def test_the_imitation_loss_band_stays_above_the_lowest_seed(tmp_path, monkeypatch):
+  """A t-interval below 0 was drawn down to 1e-12 on the log axis, reading as a vanished loss."""
+  from mjx_graphrl.studies import common
+  from mjx_graphrl.studies import consensus as study
+
+  figs = []
+  monkeypatch.setattr(common, "save", lambda fig, path: figs.append(fig))
+  loss = np.array([[1e-2, 2e-3, 5e-2], [1e-3, 1e-4, 4e-3]])  # [iterations, seeds]: wide, low < 0 at both
+  assert (common.mean_ci(loss, axis=1)[1] < 0).all()
+  study.plot_imitation_loss({"dagger": loss}, tmp_path / "l.png")
+  band = figs[0].axes[0].collections[0].get_paths()[0].vertices
+  assert band[:, 1].min() >= loss.min() * (1 - 1e-9), band[:, 1].min()
+
+
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
 
 

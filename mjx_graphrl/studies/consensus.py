@@ -245,19 +245,26 @@ def _figures(out: Path, grid: dict, k: int, losses: dict, results: dict) -> None
 
   plot_generalization(results, out / "generalization.png")
 
+  plot_imitation_loss(losses, out / "imitation_loss.png")
+
+
+def plot_imitation_loss(losses: dict[str, np.ndarray], path: Path) -> None:
+  """Per mode, the loss [iterations, seeds]: mean over seeds and its interval on a log axis, the band
+  cut at the lowest seed's loss (a t-interval of a positive loss may reach below 0, which a log axis
+  once drew as a spike to 1e-12, as if the loss had vanished)."""
   fig, (ax,) = common.figure(1)
   for i, (mode, loss) in enumerate(losses.items()):
     mean, low, high = common.mean_ci(loss, axis=1)
     it = np.arange(1, len(loss) + 1)
     ax.semilogy(it, mean, color=f"C{i}", label=mode)
     if np.isfinite(low).any():
-      ax.fill_between(it, np.maximum(low, 1e-12), high, color=f"C{i}", alpha=0.2, lw=0)
+      ax.fill_between(it, np.maximum(low, np.nanmin(loss, axis=1)), high, color=f"C{i}", alpha=0.2, lw=0)
   ax.set_xlabel("iteration")
   ax.set_ylabel("imitation loss (MSE to expert)")
   ax.set_title("BC vs DAgger", fontsize=10)
   ax.grid(True, which="both", alpha=0.3)
   ax.legend(fontsize=7)
-  common.save(fig, out / "imitation_loss.png")
+  common.save(fig, path)
 
 
 def untimed_label(cell: dict, method: str) -> str:
