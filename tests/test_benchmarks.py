@@ -28,6 +28,25 @@ def test_brax_steady_rate_leaves_out_its_warm_up_epochs_not_its_first_evaluation
   assert math.isnan(brax_steady_sps(progress, 4))
 
 
+def test_time_steady_says_whether_its_warm_up_converged(capsys):
+  """A rate taken when max_warmup_calls ran out, before two windows agreed, once looked like any other."""
+  import time
+
+  from mjx_graphrl.benchmarks.common import time_steady
+
+  steady = time_steady(lambda c: (time.sleep(5e-3), c + 1)[1], 0, window=2, min_warmup_calls=2, max_warmup_calls=80,
+                       timed_calls=2)  # 5 ms calls: two windows agree within 5% long before the 40th
+  assert steady["warmup_converged"] and "warning" not in capsys.readouterr().err
+
+  def slower_each_call(c):  # never steady: each call sleeps twice as long as the one before
+    time.sleep(1e-4 * 2 ** c)
+    return c + 1
+
+  t = time_steady(slower_each_call, 0, window=1, min_warmup_calls=1, max_warmup_calls=6, timed_calls=1)
+  assert not t["warmup_converged"] and t["warmup_calls"] == 6
+  assert "warning: no two windows of 1 calls agreed within 5% in 6 warm-up calls" in capsys.readouterr().err
+
+
 def test_train_timed_counts_every_step_and_orders_its_walls():
   from probe_envs import CueProbe
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from collections.abc import Callable
 from importlib import metadata
@@ -61,13 +62,14 @@ def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tol
   calls are first made in windows of `window`, at least `min_warmup_calls` of them (two slow windows
   early on can agree with each other), until two windows' rates agree within `tolerance` (or
   `max_warmup_calls` is reached); then `timed_calls` more are timed.
-  Returns seconds: compile (first call), warmup (all warm-up calls), per_call (steady), and the
-  calls it took to warm up.
+  Returns seconds: compile (first call), warmup (all warm-up calls), per_call (steady), the calls it
+  took to warm up, and warmup_converged: False where max_warmup_calls ran out before two windows
+  agreed (the steady rate is then a guess; a warning says so).
   """
   t0 = time.perf_counter()
   carry = jax.block_until_ready(call(carry))
   compile_s = time.perf_counter() - t0
-  warm_t0, calls, last = time.perf_counter(), 0, None
+  warm_t0, calls, last, converged = time.perf_counter(), 0, None, False
   while calls < max_warmup_calls:
     t = time.perf_counter()
     for _ in range(window):
@@ -76,15 +78,20 @@ def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tol
     per_call = (time.perf_counter() - t) / window
     calls += window
     if calls >= min_warmup_calls and last is not None and abs(per_call - last) <= tolerance * last:
+      converged = True
       break
     last = per_call
   warmup_s = time.perf_counter() - warm_t0
+  if not converged:
+    print(f"warning: no two windows of {window} calls agreed within {tolerance:.0%} in {calls} warm-up calls: "
+          "the steady rate below may not be one (raise --max-warmup-calls)", file=sys.stderr, flush=True)
   t = time.perf_counter()
   for _ in range(timed_calls):
     carry = call(carry)
   jax.block_until_ready(carry)
   steady = (time.perf_counter() - t) / timed_calls
-  return {"compile_s": compile_s, "warmup_s": warmup_s, "warmup_calls": calls, "per_call_s": steady}
+  return {"compile_s": compile_s, "warmup_s": warmup_s, "warmup_calls": calls, "per_call_s": steady,
+          "warmup_converged": converged}
 
 
 def write_jsonl(rows: list[dict], path: str | Path | None) -> None:

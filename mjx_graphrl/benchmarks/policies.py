@@ -153,7 +153,8 @@ def main(argv: list[str]) -> int:
       "graph": graph_name, "nodes": env.num_nodes, "edges": int(env.graph.senders.shape[0]),
       "features": args.features, "hidden_size": args.hidden_size, "k": args.k if name == "recgcn" else None,
       "per_call_ms": 1e3 * timing["per_call_s"], "env_steps_per_s": batch / timing["per_call_s"],
-      "compile_s": timing["compile_s"], "warmup_calls": timing["warmup_calls"], **info,
+      "compile_s": timing["compile_s"], "warmup_calls": timing["warmup_calls"],
+      "warmup_converged": timing["warmup_converged"], **info,
     })
     write_jsonl(rows[-1:], args.out)
   print()
