@@ -40,6 +40,9 @@ run_part() {
     jac) # ant and JENVS (default legged18) at JBS envs, then JENVS again with MJX's sparse mass matrix
         for js in "ant $JENVS" "$JENVS --set jacobian=sparse"; do
           $B envs --envs $js --batch-sizes $JBS --steps-per-call ${SPC:-100} $EARGS --out $OUT/jac.jsonl; done ;;
+    jacab) # JENVS alone at JBS envs, dense then sparse: the A/B without the ant, for a short slot
+        for js in "$JENVS" "$JENVS --set jacobian=sparse"; do
+          $B envs --envs $js --batch-sizes $JBS --steps-per-call ${SPC:-100} $EARGS --out $OUT/jac.jsonl; done ;;
     envs65k) $B envs --envs ant legged6 legged18 --batch-sizes 65536 --out $OUT/envs65k.jsonl ;;
     pol) $B policies --batch-sizes 4096 65536 --out $OUT/pol.jsonl ;;
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
