@@ -74,7 +74,8 @@ class PPOConfig:
   normalize_advantages: bool = True
   """Standardize advantages per minibatch."""
   target_kl: float = 0.0
-  """Stop an update's remaining epochs once a minibatch's approx. KL exceeds 1.5x this; 0 = never."""
+  """Once a minibatch's approx. KL exceeds 1.5x this, that minibatch and every later one of the update (the
+  rest of its epoch and the epochs after) are not applied; 0 = never."""
   distribution: str = "tanh_normal"
   """tanh_normal (actions squashed into [-1, 1], as Brax) or normal (unbounded)."""
   num_seeds: int = 1
