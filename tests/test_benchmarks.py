@@ -61,6 +61,11 @@ def test_train_timed_counts_every_step_and_orders_its_walls():
   assert r["env_steps"] == 6 * cfg.steps_per_update  # 3 chunks of 2 updates, none dropped
   assert 0 < r["compile_and_first_chunk_s"] <= r["train_wall_s"] <= r["wall_s"]
   assert r["steady_steps_per_s"] > 0 and math.isfinite(r["reward"])
+  # The steady rate counts every seed's steps, over the chunks after the warm-up one.
+  two = train_timed(dataclasses.replace(cfg, num_seeds=2), env, make_policy("mlp", env), chunks=3, warmup_chunks=1)
+  assert len(two["chunk_s"]) == 3 and two["chunk_s"][0] == two["compile_and_first_chunk_s"]
+  expected = 2 * 2 * cfg.steps_per_update * 2 / sum(two["chunk_s"][1:])  # 2 chunks x 2 updates x 2 seeds
+  assert two["steady_steps_per_s"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_update_breakdown_splits_an_update_into_rollout_and_epochs():

@@ -31,11 +31,11 @@ import jax
 import jax.numpy as jnp
 
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
-from mjx_graphrl.algos.ppo_run import compile_ahead
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
 from mjx_graphrl.config import build_config, parse_assignments
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.errors import ArgumentParser, ConfigError, positive_int, writable_file
+from mjx_graphrl.interrupt import compile_ahead
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
 BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_minibatches": 32, "update_epochs": 4,
@@ -46,7 +46,8 @@ BRAX_SETTINGS = {"num_envs": 4096, "unroll_length": 5, "num_unrolls": 16, "num_m
 def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int, seed: int = 0) -> dict:
   """Run config.num_updates updates in `chunks` jitted chunks (vmapped over config.num_seeds).
   Returns the wall time with compile (`train_wall_s` through the last chunk, `wall_s` with the final
-  evaluation too), steady env-steps/s after the warm-up chunks, and the final eval return."""
+  evaluation too), each chunk's seconds, steady env-steps/s after the warm-up chunks (all seeds), and
+  the final eval return (mean over seeds)."""
   t0 = time.perf_counter()
   fns = make_train(config, env, policy)
   keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(config.num_seeds)])
@@ -72,7 +73,7 @@ def train_timed(config: PPOConfig, env, policy, chunks: int, warmup_chunks: int,
   wall = time.perf_counter() - t0
   steps = per_chunk * config.steps_per_update * config.num_seeds
   steady = times[warmup_chunks:]  # none left (main refuses such budgets): NaN, not the compile chunk's rate
-  return {"wall_s": wall, "train_wall_s": train_wall, "compile_and_first_chunk_s": times[0],
+  return {"wall_s": wall, "train_wall_s": train_wall, "compile_and_first_chunk_s": times[0], "chunk_s": times,
           "steady_steps_per_s": steps * len(steady) / sum(steady) if steady else float("nan"),
           "env_steps": len(times) * per_chunk * config.steps_per_update,
           "reward": float(ev["eval_return"].mean())}
