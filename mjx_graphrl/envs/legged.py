@@ -326,7 +326,9 @@ class LeggedEnv(Env):
     zero = jnp.zeros(())
     metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
     metrics.update(x_position=qpos[0], x_velocity=zero, height=qpos[2])
-    info = {"rng": key, "steps": jnp.zeros((), jnp.int32), "truncation": zero, **dr}
+    # env_steps, not Brax's "steps": Brax's EpisodeWrapper adds to info["steps"] too, so sharing it counted
+    # each step twice under Brax's trainer (its episodes ended at half their length).
+    info = {"rng": key, "env_steps": jnp.zeros((), jnp.int32), "truncation": zero, **dr}
     return State(d, self._obs(d), zero, zero, metrics, info)
 
   def step(self, state: State, action: jax.Array) -> State:
@@ -352,7 +354,7 @@ class LeggedEnv(Env):
     # A blown-up env must not poison the batch: zero its reward and metrics, and end it.
     terms = {k: jnp.where(finite, jnp.nan_to_num(v), 0.0) for k, v in terms.items()}
     reward = sum(terms.values())
-    steps = state.info["steps"] + 1
+    steps = state.info["env_steps"] + 1
     terminated = ~(finite & healthy)
     timeout = steps >= cfg.episode_length
     done = (terminated | timeout).astype(jnp.float32)
@@ -361,7 +363,7 @@ class LeggedEnv(Env):
     metrics.update(x_position=jnp.where(finite, d.qpos[0], 0.0),
                    x_velocity=jnp.where(finite, jnp.nan_to_num(velocity), 0.0),
                    height=jnp.where(finite, z, 0.0))
-    info = {**state.info, "steps": steps, "truncation": (timeout & ~terminated).astype(jnp.float32)}
+    info = {**state.info, "env_steps": steps, "truncation": (timeout & ~terminated).astype(jnp.float32)}
     return state.replace(pipeline_state=d, obs=self._obs(d), reward=reward, done=done,
                          metrics=metrics, info=info)
 
