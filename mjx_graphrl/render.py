@@ -271,7 +271,7 @@ def _frame_bar(n: int):
 
 def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height: int) -> np.ndarray:
   """MuJoCo renders of a creature: qpos [T, nq], qvel [T, nv] -> frames [T, height, width, 3] uint8,
-  from a camera tracking the middle torso segment from the side."""
+  from a camera tracking the creature's centre of mass (its root body's subtree), from behind and above."""
   import mujoco
 
   model = _render_model(env)
@@ -440,6 +440,8 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
   out = Path(out)
   check_writable(out)  # before the rollout compiles
   env = loaded.env
+  if not (_is_swarm(env) or hasattr(env, "mj_model")):  # likewise (Brax's ant once rolled out first)
+    raise ConfigError(f"render: env '{loaded.env_name}' has no MuJoCo model or swarm positions to draw")
   every = config.every or max(1, round(1.0 / (config.fps * env.dt)))
   traj = rollout(loaded, config.steps, jax.random.PRNGKey(config.seed))
   w, h = config.width // 2 * 2, config.height // 2 * 2
@@ -447,10 +449,8 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
     times = np.arange(config.steps + 1) * env.dt
     frames = swarm_frames(traj["positions"][::every], traj["adjacency"][::every], times[::every],
                           traj["disagreement"][::every], f"{loaded.policy.name}, N={env.num_robots}", (w, h))
-  elif hasattr(env, "mj_model"):
-    frames = creature_frames(env, traj["qpos"][::every], traj["qvel"][::every], w, h)
   else:
-    raise ConfigError(f"render: env '{loaded.env_name}' has no MuJoCo model or swarm positions to draw")
+    frames = creature_frames(env, traj["qpos"][::every], traj["qvel"][::every], w, h)
   write_video(frames, out, config.fps)
   # The episode's return: rewards up to and including the step that ended it (the rollout goes on).
   done = np.asarray(traj["done"][1:])

@@ -150,7 +150,8 @@ def test_a_missing_gl_library_is_named_in_the_error(monkeypatch):
 
 
 def test_mp4_without_its_writer_fails_before_the_rollout(tmp_path, monkeypatch):
-  """A missing imageio-ffmpeg is reported at once, not after a rollout that compiled for minutes."""
+  """A missing imageio-ffmpeg, or an env with nothing to draw, is reported at once, not after a rollout that
+  compiled for minutes."""
   from mjx_graphrl import render as render_module
 
   real_import = render_module.importlib.import_module
@@ -167,6 +168,10 @@ def test_mp4_without_its_writer_fails_before_the_rollout(tmp_path, monkeypatch):
   monkeypatch.setattr(render_module, "rollout", no_rollout)
   with pytest.raises(ConfigError, match=r"\.mp4 needs imageio and imageio-ffmpeg"):
     render(untrained("consensus", "consensus", {"num_robots": 4}), tmp_path / "x.mp4")
+  monkeypatch.undo()
+  monkeypatch.setattr(render_module, "rollout", no_rollout)  # an env with nothing to draw: refused first too
+  with pytest.raises(ConfigError, match="render: env 'ant' has no MuJoCo model or swarm positions to draw"):
+    render(untrained("ant", "mlp"), tmp_path / "x.gif")
 
 
 def test_ctrl_c_while_writing_keeps_the_old_video_and_no_partial_file(tmp_path, monkeypatch, capsys):
