@@ -271,7 +271,8 @@ def _frame_bar(n: int):
 
 def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height: int) -> np.ndarray:
   """MuJoCo renders of a creature: qpos [T, nq], qvel [T, nv] -> frames [T, height, width, 3] uint8,
-  from a camera tracking the creature's centre of mass (its root body's subtree), from behind and above."""
+  from a camera tracking the creature's centre of mass (its root body's subtree), at azimuth 120 degrees
+  and 20 degrees above."""
   import mujoco
 
   model = _render_model(env)
