@@ -88,15 +88,17 @@ class LeggedConfig:
   contact_force_max: float = 1.0
   """Clip of each contact's normal force in the contact cost (Gymnasium Ant's clip)."""
   healthy_reward: float = 1.0
-  """Reward per step while the head stays inside the healthy height band."""
+  """Reward per step of the episode, the step whose head leaves the healthy band (and ends it) included,
+  as Brax's ant pays it."""
   healthy_z_range: tuple[float, float] = (0.2, 1.0)
   """The episode ends when the head's height leaves [low, high]."""
   reset_noise_scale: float = 0.1
   """Joint angles get U(-s, s) noise at reset, all velocities N(0, s^2)."""
   randomize_mass: float = 0.0
-  """Domain randomization: each body's mass and inertia scaled by U(1 - r, 1 + r) per episode."""
+  """Domain randomization: each body's mass and inertia scaled by U(1 - r, 1 + r) per episode (drawn at
+  reset: under Brax's own trainer, whose auto-reset restores each env's first state, once per env)."""
   randomize_friction: float = 0.0
-  """Domain randomization: the feet's sliding friction scaled by U(1 - r, 1 + r) per episode."""
+  """Domain randomization: the feet's sliding friction scaled by U(1 - r, 1 + r) per episode (as mass)."""
   flat_obs: bool = False
   """obs is just the flat state array [obs_dim], no dict: Brax's trainers need this (their observation
   normalizer takes only 1-D observation leaves, so `nodes` [N, F] would break it)."""
