@@ -84,8 +84,10 @@ def test_the_logged_rate_is_training_alone_not_the_evaluation_after_it(tmp_path,
     def done(self):
       return self.future.done()
 
-    def result(self):
+    def result(self):  # its first result waits 1 s more, as for a compile still running: not evaluation time
       exe = self.future.result()
+      if not hasattr(self, "waited"):
+        self.waited = time.sleep(1.0)
       return lambda *args: (time.sleep(0.5), exe(*args))[1]
 
   def slow_eval(pool, jitted, *args):
@@ -99,7 +101,7 @@ def test_the_logged_rate_is_training_alone_not_the_evaluation_after_it(tmp_path,
   assert len(ends) == 2
   for r in ends:
     chunk_s, eval_s, rate = float(r["chunk_s"]), float(r["eval_s"]), float(r["env_steps_per_s"])
-    assert eval_s >= 0.5 > chunk_s, r
+    assert 1.0 > eval_s >= 0.5 > chunk_s, r
     assert rate == pytest.approx(2 * 80 / chunk_s, rel=1e-9)  # 2 updates of 80 env steps, 1 seed
   assert float(ends[-1]["wall_s"]) >= sum(float(r["chunk_s"]) + float(r["eval_s"]) for r in ends)
 

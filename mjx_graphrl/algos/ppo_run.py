@@ -33,7 +33,8 @@ def seed_keys(seed: int, num_seeds: int) -> jax.Array:
 
 def _eval_boundaries(num_updates: int, num_evals: int) -> list[int]:
   """Update counts after which to evaluate: min(num_evals, num_updates) of them, the chunks between
-  of two sizes at most (the longer ones first), so that the jitted chunk compiles at most twice."""
+  of two sizes at most (the longer ones first), so that the jitted chunk compiles at most twice (a run
+  resumed from a checkpoint between two bounds adds the length up to the next)."""
   evals = min(num_evals, num_updates)
   size, longer = divmod(num_updates, evals)
   return list(itertools.accumulate([size + 1] * longer + [size] * (evals - longer)))
@@ -156,8 +157,9 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         t_train = time.perf_counter()
         state, metrics = wait_ready(exe(state))  # Ctrl-C answered meanwhile
         chunk_s = time.perf_counter() - t_train
+        evaluate_exe = eval_exe.result()  # (after the first chunk its compile may still run: not timed)
         t_eval = time.perf_counter()
-        ev = multihost.to_host(wait_ready(eval_exe.result()(state, eval_keys)))
+        ev = multihost.to_host(wait_ready(evaluate_exe(state, eval_keys)))
         eval_s = time.perf_counter() - t_eval
         metrics = multihost.to_host(metrics)
         rate = (bound - done_updates) * steps_per_update * config.num_seeds / chunk_s
