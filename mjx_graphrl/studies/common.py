@@ -198,8 +198,11 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
   run_dir = Path(runs_dir) / f"{env}-{policy}"
   config = run_config(env, env_overrides, policy, policy_overrides, algo, seed)
   text = yaml.safe_dump(config, sort_keys=False)
-  same = (run_dir / "config.yaml").is_file() and same_config(yaml.safe_load((run_dir / "config.yaml").read_text()),
-                                                             config, algo)
+  try:  # a config.yaml cut short by a kill (empty, or not YAML) is no config: trained again
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text()) if (run_dir / "config.yaml").is_file() else None
+  except yaml.YAMLError:
+    saved = None
+  same = isinstance(saved, dict) and same_config(saved, config, algo)
   latest = checkpoint.latest(run_dir / "checkpoints") if same else None
   done = int(latest.name) if latest is not None else 0
   finished = same and logged_updates(run_dir) == algo.num_updates
