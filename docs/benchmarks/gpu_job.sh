@@ -69,8 +69,8 @@ run_part() {
         mkdir -p /tmp/studies; for f in .whl/study_$STUDY.tgz .whl/study_${STUDY}_policy.tgz; do
           [ -f $f ] && tar xzf $f -C /tmp/studies; done
         timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
-        tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints --exclude=policy -C /tmp/studies $STUDY
-        (cd /tmp/studies && find $STUDY -type d -name policy | tar czf $OUT/study_${STUDY}_policy.tgz -T -)
+        tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints --exclude=policy --exclude="*.replaced-*" -C /tmp/studies $STUDY
+        (cd /tmp/studies && find $STUDY -type d -name policy -not -path "*.replaced-*" | tar czf $OUT/study_${STUDY}_policy.tgz -T -)
         ls -la $OUT/study_$STUDY*.tgz ;;
     lapack) # does this jaxlib's batched Cholesky hang on as many forced CPU devices as cores (it did on
         # 0.10.2, 2 cores: docs/benchmarks.md, "Several GPUs of one host")? Two tries of 40 s.
