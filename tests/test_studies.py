@@ -347,8 +347,9 @@ def test_the_imitation_loss_band_stays_above_the_lowest_seed(tmp_path, monkeypat
   loss = np.array([[1e-2, 2e-3, 5e-2], [1e-3, 1e-4, 4e-3]])  # [iterations, seeds]: wide, low < 0 at both
   assert (common.mean_ci(loss, axis=1)[1] < 0).all()
   study.plot_imitation_loss({"dagger": loss}, tmp_path / "l.png")
-  band = figs[0].axes[0].collections[0].get_paths()[0].vertices
-  assert band[:, 1].min() >= loss.min() * (1 - 1e-9), band[:, 1].min()
+  band = figs[0].axes[0].collections[0].get_paths()[0].vertices  # (iteration, loss) around the band
+  lowest = {i + 1: loss[i].min() for i in range(len(loss))}  # each iteration's lowest seed
+  assert all(y >= lowest[round(x)] * (1 - 1e-9) for x, y in band), band
 
 
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
@@ -410,6 +411,9 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   assert f"reusing {full} (complete)" in capsys.readouterr().out
   saved["algo"]["num_minibatches"] = 2  # another value of a field the run has: other settings
   (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
+  train(tmp_path / "full")
+  assert "it held a run with other settings, now kept as" in capsys.readouterr().out
+  (full / "config.yaml").write_text("")  # cut short by a kill: no config (it once raised AttributeError)
   train(tmp_path / "full")
   assert "it held a run with other settings, now kept as" in capsys.readouterr().out
 
