@@ -192,12 +192,13 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
 
   from mjx_graphrl.algos import imitation_run
 
-  signalled = []
+  signalled, release = [], threading.Event()
 
   def slow_compile(pool, jitted, *args):  # the chunk's compile takes 6 s; SIGINT comes 0.3 s into it
     signalled.append(time.perf_counter() + 0.3)
     threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
-    return pool.submit(lambda: (time.sleep(6), jitted.lower(*args).compile())[1])
+    # (released once the test is done, then not compiled: no thread left compiling into later tests)
+    return pool.submit(lambda: None if release.wait(6) else jitted.lower(*args).compile())
 
   monkeypatch.setattr(imitation_run, "compile_ahead", slow_compile)
   config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4,
@@ -207,6 +208,7 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
                                        config)
   assert result["interrupted"] and result["rows"] == []
   assert time.perf_counter() - signalled[0] < 3.0  # neither the 6 s compile, the chunk nor an evaluation
+  release.set()
   assert "nothing trained, nothing evaluated" in capsys.readouterr().out
   assert not (tmp_path / "checkpoints").exists() and not (tmp_path / "eval.md").exists()
 

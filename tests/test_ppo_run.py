@@ -196,20 +196,22 @@ def test_ctrl_c_while_a_chunk_compiles_stops_without_waiting_for_it(tmp_path, mo
 
   from mjx_graphrl.algos import ppo_run
 
-  signalled = []
+  signalled, release = [], threading.Event()
 
   def slow_compile(pool, jitted, *args):  # the first (chunk) compile takes 6 s; SIGINT comes 0.3 s into it
     if signalled:
       return pool.submit(lambda: jitted.lower(*args).compile())
     signalled.append(time.perf_counter() + 0.3)
     threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
-    return pool.submit(lambda: (time.sleep(6), jitted.lower(*args).compile())[1])
+    # (released once the test is done, then not compiled: no thread left compiling into later tests)
+    return pool.submit(lambda: None if release.wait(6) else jitted.lower(*args).compile())
 
   monkeypatch.setattr(ppo_run, "compile_ahead", slow_compile)
   config = PPOConfig(**SMALL, total_timesteps=4 * 80, num_evals=2)
   result = run_ppo(tmp_path, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
   assert result["interrupted"]
   assert time.perf_counter() - signalled[0] < 3.0  # neither the 6 s compile nor a chunk after it
+  release.set()
   assert not (tmp_path / "metrics.csv").exists() and not (tmp_path / "checkpoints").exists()
 
 
