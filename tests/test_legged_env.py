@@ -63,9 +63,9 @@ def test_random_rollout_in_mjx(rollout):
   assert bool(jnp.all(jnp.isfinite(qpos))) and bool(jnp.all(jnp.isfinite(qvel)))
   assert bool(jnp.all(jnp.isfinite(reward)))
   assert set(first.metrics) == set(last.metrics) >= {f"reward/{t}" for t in REWARD_TERMS}
-  assert set(first.info) == set(last.info) == {"rng", "env_steps", "truncation"}
+  assert set(first.info) == set(last.info) == {"rng", "step_count", "truncation"}
   # No auto-reset here: the step count runs on, and the time limit ends the episode exactly at its end.
-  np.testing.assert_array_equal(last.info["env_steps"], STEPS)
+  np.testing.assert_array_equal(last.info["step_count"], STEPS)
   assert bool(jnp.all(done[env.episode_length - 1] == 1.0))
   # The node features carry the flat state: joint angles, and the head's height and velocity.
   nodes, d = last.obs["nodes"], last.pipeline_state
@@ -142,7 +142,7 @@ def test_forward_push_gives_positive_forward_reward(randomized):
   np.testing.assert_allclose(pushed.metrics["reward/forward"],
                              cfg.forward_reward_weight * dx / (cfg.timestep * cfg.frame_skip), rtol=1e-4, atol=1e-5)
   assert bool(jnp.all(pushed.metrics["reward/forward"] < 2.0 * cfg.forward_reward_weight))
-  assert bool(jnp.all(pushed.done == 0.0)) and bool(jnp.all(pushed.info["env_steps"] == 1))
+  assert bool(jnp.all(pushed.done == 0.0)) and bool(jnp.all(pushed.info["step_count"] == 1))
   terms = sum(pushed.metrics[f"reward/{t}"] for t in REWARD_TERMS)
   np.testing.assert_allclose(pushed.reward, terms, rtol=1e-6)
   np.testing.assert_allclose(pushed.metrics["reward/healthy"], 1.0)
@@ -157,7 +157,7 @@ def test_nan_state_ends_episode_and_auto_resets(randomized):
   assert all(bool(jnp.all(jnp.isfinite(v))) for v in out.metrics.values())
   # The blown-up env restarted (finite obs and state, step count 0); the other one goes on.
   assert bool(jnp.all(jnp.isfinite(out.obs["state"]))) and bool(jnp.all(jnp.isfinite(out.pipeline_state.qpos)))
-  np.testing.assert_array_equal(out.info["env_steps"], [0, 1])
+  np.testing.assert_array_equal(out.info["step_count"], [0, 1])
   # Domain randomization is drawn per episode: the restarted env has new scales, the other keeps its own.
   for key in ("mass_scale", "friction_scale"):
     before, after = np.asarray(bad.info[key]), np.asarray(out.info[key])
@@ -217,20 +217,23 @@ def test_one_brax_ppo_iteration_on_legged6():
   assert action.shape == (2, env.action_size) and bool(jnp.all(jnp.abs(action) <= 1.0))
 
 
-def test_brax_wrappers_count_each_step_once():
-  """Brax's EpisodeWrapper adds to info["steps"]; the env once did too, so under Brax's trainer every
-  step counted twice and its episodes ended at half their length."""
+def test_brax_wrappers_own_the_time_limit_episode_after_episode():
+  """Brax's EpisodeWrapper adds to info["steps"]: sharing that key counted each step twice (episodes ended
+  at half their length); a count of the env's own was never zeroed by Brax's auto-reset (every step after
+  the first episode ended one); and the env's own time limit, hit with Brax's, read as a failure
+  (truncation 0). Under Brax's wrappers Brax's episode_length alone ends episodes, as time limits."""
   from brax.envs.wrappers import training
 
-  env = training.wrap(make_env("legged6", flat_obs=True), episode_length=6, action_repeat=1)
+  env = training.wrap(make_env("legged6", flat_obs=True, episode_length=4), episode_length=4, action_repeat=1)
   state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 1))
   step = jax.jit(env.step)
-  dones = []
-  for _ in range(7):
+  dones, truncations = [], []
+  for _ in range(10):
     state = step(state, jnp.zeros((1, env.action_size)))
     dones.append(float(state.done[0]))
-  assert dones == [0, 0, 0, 0, 0, 1, 0], dones  # the 6th step ends the episode (a time limit), not the 3rd
-  assert float(state.info["steps"][0]) == 1
+    truncations.append(float(state.info["truncation"][0]))
+  assert dones == [0, 0, 0, 1, 0, 0, 0, 1, 0, 0], dones
+  assert truncations == dones, truncations  # time limits, not failures
 
 
 def test_sparse_jacobian_is_the_same_physics():

@@ -77,7 +77,8 @@ class LeggedConfig:
   """Mass matrix and constraint Jacobian layout: dense, sparse, or auto (MJX: sparse from 60 DoF or on
   a TPU, else dense). The same physics either way (up to float rounding); only the speed differs."""
   episode_length: int = 1000
-  """Env steps before `done` (with info["truncation"] = 1)."""
+  """Env steps before `done` (with info["truncation"] = 1); under Brax's training wrappers theirs applies
+  instead (their `episode_length`)."""
   forward_reward_weight: float = 1.0
   """Weight of the head's forward (+x) velocity."""
   ctrl_cost_weight: float = 4.0
@@ -328,9 +329,9 @@ class LeggedEnv(Env):
     zero = jnp.zeros(())
     metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
     metrics.update(x_position=qpos[0], x_velocity=zero, height=qpos[2])
-    # env_steps, not Brax's "steps": Brax's EpisodeWrapper adds to info["steps"] too, so sharing it counted
-    # each step twice under Brax's trainer (its episodes ended at half their length).
-    info = {"rng": key, "env_steps": jnp.zeros((), jnp.int32), "truncation": zero, **dr}
+    # step_count, not Brax's "steps" (Brax's EpisodeWrapper adds to that key too, so sharing it counted each
+    # step twice under Brax's trainer); the name sorts where "steps" did, so older checkpoints still restore.
+    info = {"rng": key, "step_count": jnp.zeros((), jnp.int32), "truncation": zero, **dr}
     return State(d, self._obs(d), zero, zero, metrics, info)
 
   def step(self, state: State, action: jax.Array) -> State:
@@ -356,16 +357,23 @@ class LeggedEnv(Env):
     # A blown-up env must not poison the batch: zero its reward and metrics, and end it.
     terms = {k: jnp.where(finite, jnp.nan_to_num(v), 0.0) for k, v in terms.items()}
     reward = sum(terms.values())
-    steps = state.info["env_steps"] + 1
     terminated = ~(finite & healthy)
-    timeout = steps >= cfg.episode_length
+    if "steps" in state.info:
+      # Inside Brax's EpisodeWrapper (its reset adds "steps"; this env writes no such key), which counts the
+      # steps and ends episodes at its own episode_length; Brax's auto-reset zeroes that count and no other,
+      # so a time limit of this env's would never restart. Brax's alone applies.
+      steps = state.info["steps"].astype(jnp.int32) + 1  # (Brax counts in floats; the carry keeps int32)
+      timeout = jnp.zeros((), bool)
+    else:
+      steps = state.info["step_count"] + 1
+      timeout = steps >= cfg.episode_length
     done = (terminated | timeout).astype(jnp.float32)
     # Start from the incoming metrics: wrappers (Brax's EvalWrapper) add keys that must carry through.
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(x_position=jnp.where(finite, d.qpos[0], 0.0),
                    x_velocity=jnp.where(finite, jnp.nan_to_num(velocity), 0.0),
                    height=jnp.where(finite, z, 0.0))
-    info = {**state.info, "env_steps": steps, "truncation": (timeout & ~terminated).astype(jnp.float32)}
+    info = {**state.info, "step_count": steps, "truncation": (timeout & ~terminated).astype(jnp.float32)}
     return state.replace(pipeline_state=d, obs=self._obs(d), reward=reward, done=done,
                          metrics=metrics, info=info)
 
