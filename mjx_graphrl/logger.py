@@ -32,6 +32,16 @@ class CsvLogger:
         writer.writerow([_scalar(row.get(c)) for c in self._columns])
 
 
+def evaluation_rows(metrics_csv: str | Path) -> list[dict]:
+  """The rows of a run's metrics.csv that end a chunk, those with an evaluation (told by eval_length:
+  a NaN return ends one too); [] where there is no such file."""
+  path = Path(metrics_csv)
+  if not path.is_file():
+    return []
+  with path.open() as f:
+    return [r for r in csv.DictReader(f) if r.get("eval_length")]
+
+
 def drop_rows_after(path: str | Path, column: str, last: int) -> None:
   """Drop the rows of the CSV at `path` (if any) whose integer `column` is past `last`, and a last row
   cut short by a kill."""

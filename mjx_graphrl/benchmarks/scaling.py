@@ -18,7 +18,6 @@ and the final evaluation return. Against 1 device: `speedup` (target >= 0.9 d) a
 
 from __future__ import annotations
 
-import csv
 import os
 import platform
 import re
@@ -30,6 +29,7 @@ from pathlib import Path
 
 from mjx_graphrl.benchmarks.common import format_table, library_versions, plot_file, write_jsonl
 from mjx_graphrl.errors import ArgumentParser, positive_int, writable_file
+from mjx_graphrl.logger import evaluation_rows
 
 TRAIN_PY = Path(__file__).resolve().parents[2] / "train.py"
 FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "algo.num_seeds", "run_dir", "resume", "env",
@@ -39,10 +39,8 @@ FIXED_KEYS = ("algo.num_envs", "algo.total_timesteps", "algo.num_evals", "algo.n
 def read_chunks(metrics_csv: Path) -> list[dict]:
   """The rows of metrics.csv that end a chunk (those with an evaluation), each with the number of
   updates its chunk ran. Returns [{update, updates, env_steps, eval_return, env_steps_per_s, chunk_s}]."""
-  with open(metrics_csv) as f:
-    rows = [r for r in csv.DictReader(f) if r.get("eval_length")]  # not by a finite return: a NaN one ends a chunk too
   out, prev = [], 0
-  for r in rows:
+  for r in evaluation_rows(metrics_csv):
     update = int(r["update"])
     out.append({"update": update, "updates": update - prev, "env_steps": int(r["env_steps"]),
                 "eval_return": float(r["eval_return"]), "env_steps_per_s": float(r["env_steps_per_s"]),

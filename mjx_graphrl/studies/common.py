@@ -3,7 +3,6 @@ evaluation curves, return-curve figures and markdown tables."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import itertools
 import json
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from mjx_graphrl import checkpoint
+from mjx_graphrl.logger import evaluation_rows
 
 LEVEL = 0.95
 
@@ -233,8 +233,7 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
 
 def eval_rows(run_dir: str | Path) -> list[dict]:
   """The rows of run_dir/metrics.csv that hold an evaluation ([] where there is no metrics.csv)."""
-  path = Path(run_dir) / "metrics.csv"
-  return [r for r in csv.DictReader(path.open()) if r.get("eval_length")] if path.is_file() else []
+  return evaluation_rows(Path(run_dir) / "metrics.csv")
 
 
 def logged_updates(run_dir: Path) -> int:
