@@ -84,7 +84,8 @@ def time_steady(call: Callable[[Any], Any], carry: Any, *, window: int = 10, tol
   warmup_s = time.perf_counter() - warm_t0
   if not converged:
     print(f"warning: no two windows of {window} calls agreed within {tolerance:.0%} in {calls} warm-up calls: "
-          "the steady rate below may not be one (raise --max-warmup-calls)", file=sys.stderr, flush=True)
+          "the steady rate below may not be one (raise max_warmup_calls: --max-warmup-calls of envs and policies)",
+          file=sys.stderr, flush=True)
   t = time.perf_counter()
   for _ in range(timed_calls):
     carry = call(carry)
