@@ -123,15 +123,17 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
 
   from mjx_graphrl.envs.legged import ensure_brax_compat
   ensure_brax_compat()
-  stamps = []
+  b, stamps = BRAX_SETTINGS, []  # the settings ours trains with, so that the two cannot drift apart
   factory = functools.partial(brax_networks.make_ppo_networks, policy_hidden_layer_sizes=hidden,
                               value_hidden_layer_sizes=hidden, activation=jax.nn.swish)
   t0 = time.perf_counter()
   brax_ppo.train(
     environment=brax_envs.get_environment("ant", backend="mjx"), num_timesteps=num_timesteps,
-    num_evals=num_evals, reward_scaling=10, episode_length=1000, normalize_observations=True, action_repeat=1,
-    unroll_length=5, num_minibatches=32, num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4,
-    entropy_cost=1e-2, num_envs=num_envs, batch_size=brax_batch_size(num_envs), seed=0, network_factory=factory,
+    num_evals=num_evals, reward_scaling=b["reward_scaling"], episode_length=1000, normalize_observations=True,
+    action_repeat=1, unroll_length=b["unroll_length"], num_minibatches=b["num_minibatches"],
+    num_updates_per_batch=b["update_epochs"], discounting=b["gamma"], learning_rate=b["learning_rate"],
+    entropy_cost=b["ent_coef"], num_envs=num_envs, batch_size=brax_batch_size(num_envs), seed=0,
+    network_factory=factory,
     deterministic_eval=True,
     progress_fn=lambda step, m: stamps.append((step, time.perf_counter(), dict(m))))
   wall = time.perf_counter() - t0
