@@ -8,7 +8,14 @@ import pytest
 
 from mjx_graphrl import ConfigError, checkpoint
 from mjx_graphrl.algos.evaluate import consensus_evaluation
-from mjx_graphrl.algos.imitation import Buffer, ImitationConfig, beta_schedule, make_imitation
+from mjx_graphrl.algos.imitation import (
+  Buffer,
+  ImitationConfig,
+  beta_schedule,
+  finite_rows,
+  imitation_loss,
+  make_imitation,
+)
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.envs.consensus import ConsensusEnv
 from mjx_graphrl.policies import make_policy
@@ -116,6 +123,29 @@ def test_the_logged_loss_is_the_mean_of_the_applied_steps():
   _, metrics = jax.jit(update)(init(jax.random.PRNGKey(0)))
   assert 0 < int(metrics["skipped_updates"]) < 8, metrics["skipped_updates"]
   assert np.isfinite(float(metrics["loss"])) and float(metrics["loss"]) > 0
+
+
+def test_a_non_finite_label_is_left_out_of_the_minibatch_not_the_whole_step():
+  """A NaN expert label once stayed in the DAgger buffer and made every minibatch that drew it skip."""
+  env = PartlyNaNExpert(make_env("consensus", num_robots=4).config)
+  policy = make_policy("gcn", env, hidden_size=8)
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=8, batch_size=8, mode="bc")
+  init, update, _ = make_imitation(config, env, policy)
+  state = init(jax.random.PRNGKey(0))
+  new, metrics = jax.jit(update)(state)
+  assert int(metrics["nonfinite_transitions"]) == 4  # every other step of each env's four
+  assert int(metrics["skipped_updates"]) == 0
+  assert np.isfinite(float(metrics["loss"]))
+  old_leaves, new_leaves = jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(new.params)
+  assert all(np.all(np.isfinite(np.asarray(b))) for b in new_leaves)
+  assert any(not np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(old_leaves, new_leaves))
+  # The loss of a batch with bad rows is the loss of its finite rows alone.
+  batch = new.buffer.data
+  good = np.asarray(finite_rows(batch))
+  assert good.sum() == 4
+  only_good = jax.tree_util.tree_map(lambda x: x[good], batch)
+  np.testing.assert_allclose(float(imitation_loss(policy, new.params, batch)),
+                             float(imitation_loss(policy, new.params, only_good)), rtol=1e-6)
 
 
 def test_imitation_needs_an_expert():

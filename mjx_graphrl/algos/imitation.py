@@ -118,10 +118,23 @@ def beta_schedule(config: ImitationConfig, iteration: jax.Array) -> jax.Array:
   return jnp.maximum(beta, config.beta_min)
 
 
+def finite_rows(batch: Transition) -> jax.Array:
+  """[M] bool: whether row m's observation and expert label are all finite."""
+  leaves = jax.tree_util.tree_leaves(batch)
+  return jnp.all(jnp.stack([jnp.isfinite(x.reshape(x.shape[0], -1)).all(axis=1) for x in leaves]), axis=0)
+
+
 def imitation_loss(policy: Policy, params, batch: Transition) -> jax.Array:
-  """Mean squared error between the policy's action means and the expert's, over a batch [M]."""
-  _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, batch.obs, ())
-  return jnp.mean((out.mean - batch.expert) ** 2)
+  """Mean squared error between the policy's action means and the expert's, over the finite rows of a
+  batch [M]: a non-finite label or observation (a NaN expert action, say) would otherwise stay in the
+  DAgger buffer and spoil every minibatch that draws it. NaN when no row is finite (the step is skipped)."""
+  valid = finite_rows(batch)
+  # Zero the bad rows before the forward pass: masking only the loss leaves 0 * NaN in the gradient.
+  clean = jax.tree_util.tree_map(
+    lambda x: jnp.where(valid.reshape(-1, *([1] * (x.ndim - 1))), x, jnp.zeros_like(x)), batch)
+  _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, clean.obs, ())
+  per_row = jnp.mean((out.mean - clean.expert).reshape(valid.shape[0], -1) ** 2, axis=1)
+  return jnp.sum(jnp.where(valid, per_row, 0.0)) / jnp.sum(valid)
 
 
 def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
@@ -160,8 +173,8 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
       return nxt, (Transition(s.obs, expert), nxt.metrics["disagreement"])
     return jax.lax.scan(step, env_state, jax.random.split(key, config.rollout_length))
 
-  def insert(buffer: Buffer, transitions: Transition) -> Buffer:
-    flat = jax.tree_util.tree_map(lambda x: x.reshape(num_new, *x.shape[2:]), transitions)
+  def insert(buffer: Buffer, flat: Transition) -> Buffer:
+    """Writes flat transitions [num_new, ...] at the pointer, over the oldest once the buffer is full."""
     idx = (buffer.pointer + jnp.arange(num_new)) % config.buffer_size
     data = jax.tree_util.tree_map(lambda d, x: d.at[idx].set(x), buffer.data, flat)
     return Buffer(data, jnp.minimum(buffer.size + num_new, config.buffer_size),
@@ -187,7 +200,8 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
     key, k_collect, k_fit = jax.random.split(state.key, 3)
     beta = beta_schedule(config, state.iteration)
     env_state, (transitions, dis) = collect(state.params, state.env_state, beta, k_collect)
-    buffer = insert(state.buffer, transitions)
+    flat = jax.tree_util.tree_map(lambda x: x.reshape(num_new, *x.shape[2:]), transitions)  # [T, B] -> [T * B]
+    buffer = insert(state.buffer, flat)
     params, opt_state, skipped, (losses, applied) = fit(state.params, state.opt_state, buffer, k_fit)
     new = ImitationState(params, opt_state, env_state, buffer, key, state.iteration + 1,
                          state.skipped + skipped)
@@ -195,7 +209,8 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
     mean_loss = jnp.sum(jnp.where(applied, losses, 0.0)) / jnp.sum(applied)
     metrics = {"iteration": new.iteration, "loss": mean_loss, "final_loss": losses[-1],
                "beta": beta, "rollout_disagreement": jnp.mean(dis), "buffer_size": buffer.size,
-               "skipped_updates": new.skipped}
+               "skipped_updates": new.skipped,
+               "nonfinite_transitions": jnp.sum(~finite_rows(flat))}
     return new, metrics
 
   def train(key: jax.Array):
