@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 
 def plot_consensus_curves(curves: dict, path: str | Path, title: str = "") -> None:
@@ -51,3 +52,45 @@ def plot_metric(steps, values, path: str | Path, ylabel: str, xlabel: str = "ite
   fig.tight_layout()
   fig.savefig(path, dpi=110)
   plt.close(fig)
+
+
+def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = "") -> Figure | None:
+  """A PPO run's returns against env steps, from its metrics.csv: the deterministic evaluation at each
+  chunk's end (bold; one thin line per seed where there are several) over the mean return of the
+  training episodes that ended in each update (faint). Returns the figure; None (and no file) where no
+  row has a finite return yet."""
+  import csv
+
+  with Path(metrics_csv).open() as f:
+    rows = list(csv.DictReader(f))
+
+  def column(name, only_eval=False):
+    pts = [(float(r["env_steps"]), float(r[name])) for r in rows
+           if r.get(name) not in (None, "") and (r.get("eval_length") or not only_eval)]
+    return [p for p in pts if p[1] == p[1]]  # NaN: no episode ended / no evaluation
+
+  evals = column("eval_return", only_eval=True)
+  train = column("episode_return")
+  if not evals and not train:
+    return None
+  fig = Figure(figsize=(6, 3.6))  # no pyplot: a figure of its own, whatever backend the caller has
+  ax = fig.subplots()
+  if train:
+    ax.plot(*zip(*train), color="0.6", lw=0.8, label="training episodes (mean)")
+  seeds = sorted((k for k in rows[0] if k.startswith("eval_return_seed")), key=lambda k: int(k[16:]))
+  if len(seeds) > 1:
+    for k in seeds:
+      if pts := column(k, only_eval=True):
+        ax.plot(*zip(*pts), color="C0", lw=0.6, alpha=0.4)
+  if evals:
+    label = f"evaluation (mean of {len(seeds)} seeds)" if len(seeds) > 1 else "evaluation"
+    ax.plot(*zip(*evals), "o-", color="C0", lw=1.8, ms=3, label=label)
+  ax.set_xlabel("env steps")
+  ax.set_ylabel("episode return")
+  ax.grid(True, alpha=0.3)
+  ax.legend(fontsize=8)
+  if title:
+    ax.set_title(title)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  return fig

@@ -39,6 +39,7 @@ def test_cli_trains_a_recurrent_graph_policy_on_a_creature(tmp_path):
   assert [int(r["update"]) for r in rows] == [1] and np.isfinite(float(rows[-1]["eval_return"]))
   assert (run_dir / "checkpoints" / "1").is_dir() and (run_dir / "policy" / "1").is_dir()
   assert any((run_dir / "tb").iterdir())
+  assert (run_dir / "returns.png").stat().st_size > 0
   assert "done: legged6 recgcn, 320 env steps" in result.stdout
   assert "name: recgcn" in (run_dir / "config.yaml").read_text()
 
@@ -304,3 +305,20 @@ def test_two_processes_train_and_resume_like_one_process_with_two_devices(tmp_pa
     for k in a:
       if k not in TIMING and a[k]:
         np.testing.assert_allclose(float(b[k]), float(a[k]), rtol=1e-4, atol=1e-5, err_msg=k)
+
+
+def test_the_learning_curve_plots_the_finite_returns_of_metrics_csv(tmp_path):
+  from mjx_graphrl.plots import plot_learning_curve
+
+  header = "update,env_steps,episode_return,eval_return,eval_length,eval_return_seed0,eval_return_seed1\n"
+  (tmp_path / "metrics.csv").write_text(header + "1,100,nan,nan,,,\n2,200,5.0,7.0,20,6.0,8.0\n"
+                                        "3,300,6.0,nan,,,\n4,400,nan,9.0,20,8.5,9.5\n")
+  fig = plot_learning_curve(tmp_path / "metrics.csv", tmp_path / "returns.png", "t")
+  assert (tmp_path / "returns.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  lines = {line.get_label(): (list(line.get_xdata()), list(line.get_ydata())) for line in fig.axes[0].lines}
+  assert lines["training episodes (mean)"] == ([200.0, 300.0], [5.0, 6.0])
+  assert lines["evaluation (mean of 2 seeds)"] == ([200.0, 400.0], [7.0, 9.0])
+  assert len(lines) == 4  # and one thin line per seed
+  (tmp_path / "empty.csv").write_text(header + "1,100,nan,nan,,,\n")
+  assert plot_learning_curve(tmp_path / "empty.csv", tmp_path / "none.png") is None
+  assert not (tmp_path / "none.png").exists()

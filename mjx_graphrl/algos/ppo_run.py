@@ -73,9 +73,9 @@ def _runs_mujoco(env) -> bool:
 
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
             config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
-  """Train with PPO; writes metrics.csv, tb/, checkpoints/<update>/ (the whole training state, two
-  kept), policy/<update>/ (params and observation statistics alone, the newest kept: what rendering
-  and zero-shot transfer read) and returns the last metrics.
+  """Train with PPO; writes metrics.csv, returns.png (its learning curve), tb/, checkpoints/<update>/
+  (the whole training state, two kept), policy/<update>/ (params and observation statistics alone, the
+  newest kept: what rendering and zero-shot transfer read) and returns the last metrics.
 
   Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
   resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
@@ -185,6 +185,10 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   if not main:  # the other processes of a multi-host run: process 0 reports
     return {**last, "interrupted": interrupted}
   wall = time.perf_counter() - t0
+  if (run_dir / "metrics.csv").is_file():  # the whole run's curve, the resumed parts included
+    from mjx_graphrl import plots
+
+    plots.plot_learning_curve(run_dir / "metrics.csv", run_dir / "returns.png", f"{label} {policy_name} (PPO)")
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
   print(f"{status}: {label} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
