@@ -230,12 +230,16 @@ def check_fresh_run_dir(run_dir: Path, algo_name: str) -> None:
   """A new run must not write into another's run dir: its checkpoints would mix with the old ones (the
   oldest pruned first, whichever run they are from) and render or resume would then read a state that
   is not this config's."""
+  from mjx_graphrl import checkpoint
   from mjx_graphrl.errors import ConfigError
 
   held = [name for name in ("checkpoints", "policy") if any((run_dir / name).glob("*"))]
   held += ["metrics.csv"] if (run_dir / "metrics.csv").exists() else []
   if held:
     go_on = f"add resume={run_dir} to continue it, " if algo_name == "ppo" else ""
+    if checkpoint.latest(run_dir / "checkpoints") is None:  # stopped before its first checkpoint was whole
+      raise ConfigError(f"run_dir {run_dir} holds a run stopped before its first checkpoint ({', '.join(held)}), "
+                        "nothing to resume: delete it, or choose another run_dir")
     raise ConfigError(f"run_dir {run_dir} already holds a run ({', '.join(held)}): {go_on}delete it, "
                       "or choose another run_dir")
 

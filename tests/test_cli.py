@@ -113,6 +113,14 @@ def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
   result = train(f"run_dir={run}", timeout=120)  # imitation has no resume
   assert result.stderr.strip().endswith("already holds a run (checkpoints, metrics.csv): delete it, or choose "
                                         "another run_dir"), result.stderr
+  # Killed while writing its first checkpoint (a second Ctrl-C): resume= would find none, so not offered.
+  half = tmp_path / "half"
+  (half / "checkpoints" / "50.orbax-checkpoint-tmp").mkdir(parents=True)
+  (half / "metrics.csv").write_text("update\n50\n")
+  result = train("algo=ppo", f"run_dir={half}", timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == (
+    f"error: run_dir {half} holds a run stopped before its first checkpoint (checkpoints, metrics.csv), nothing "
+    "to resume: delete it, or choose another run_dir"), result.stderr
   blocker = tmp_path / "file"
   blocker.write_text("")
   result = train(f"run_dir={blocker / 'run'}", timeout=120)
