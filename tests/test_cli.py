@@ -66,8 +66,11 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   ("env=ant policy=recgcn", "error: policy=recgcn needs a graph observation, and env 'ant' has a flat one only"),
   ("env.topology=star", "error: consensus: unknown topology 'star'; valid choices: complete, cycle"),
   # The final evaluation's settings too, not after training.
-  ("algo.eval_topologies=[cycle,star]", "error: consensus: unknown topology 'star'; valid choices: complete,"),
-  ("algo.eval_sizes=[6,1]", "error: consensus: num_robots must be an integer >= 2, got 1"),
+  # ... naming the setting that made the bad env (eval_sizes, not the env's num_robots).
+  ("algo.eval_topologies=[cycle,star]", "error: the evaluation (algo.eval_sizes, algo.eval_topologies, "
+   "algo.eval_steps) at N=6, topology star: consensus: unknown topology 'star'; valid choices: complete,"),
+  ("algo.eval_sizes=[6,1]", "error: the evaluation (algo.eval_sizes, algo.eval_topologies, algo.eval_steps) at "
+   "N=1, topology complete: consensus: num_robots must be an integer >= 2, got 1"),
   ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),
   ("algo=ppo run_dir=x distributed.enabled=true distributed.num_processes=2",
    "error: distributed: give coordinator_address, num_processes and process_id together"),

@@ -14,6 +14,7 @@ from mjx_graphrl import checkpoint, plots
 from mjx_graphrl.algos.evaluate import consensus_evaluation, format_consensus_table
 from mjx_graphrl.algos.imitation import ImitationConfig, make_imitation
 from mjx_graphrl.envs import make_env
+from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.interrupt import StopRequest, compile_ahead, wait_compiled, wait_ready
 from mjx_graphrl.logger import CsvLogger, unstack
 from mjx_graphrl.policies import SIZE_TIED_POLICIES, make_policy
@@ -26,7 +27,11 @@ def check_evaluation(env_name: str, env_overrides: dict, config: ImitationConfig
   base_env = {k: v for k, v in env_overrides.items() if k not in ("num_robots", "topology", "episode_length")}
   for n in config.eval_sizes:
     for topology in config.eval_topologies:
-      make_env(env_name, **{**base_env, "num_robots": n, "topology": topology, "episode_length": config.eval_steps})
+      try:
+        make_env(env_name, **{**base_env, "num_robots": n, "topology": topology, "episode_length": config.eval_steps})
+      except ConfigError as e:  # say which setting made this env: not the env's own num_robots
+        raise ConfigError(f"the evaluation (algo.eval_sizes, algo.eval_topologies, algo.eval_steps) at N={n}, "
+                          f"topology {topology}: {e}") from None
   return base_env
 
 
