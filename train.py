@@ -87,8 +87,13 @@ def _unknown_key(config, key: str) -> str | None:
 
 
 def main() -> None:
+  import warnings
+
   import hydra
   from omegaconf import OmegaConf
+
+  # A command line's warnings as one line each, like its errors (not Python's file:line and source echo).
+  warnings.formatwarning = lambda message, category, filename, lineno, line=None: f"warning: {message}\n"
 
   @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base=None)
   def run(cfg) -> None:

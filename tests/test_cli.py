@@ -97,6 +97,15 @@ def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   assert "Traceback" not in result.stderr + result.stdout
 
 
+def test_a_warning_is_one_line_like_an_error():
+  result = train("env=legged6", "policy=gcn", "policy.precision=tf32", "algo.num_minibatches=3", timeout=120)
+  assert result.returncode == 2
+  assert result.stderr.splitlines() == [
+    "warning: policy precision 'tf32' applies on GPUs only; on this CPU the policy runs in float32",
+    "error: ppo: num_envs * num_unrolls = 65536 sequences do not split into num_minibatches = 3 equal "
+    "minibatches"], result.stderr
+
+
 def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
   """A new run there pruned the old run's checkpoints with its own, and render/resume then failed in orbax."""
   run = tmp_path / "run"
