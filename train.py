@@ -241,10 +241,11 @@ def check_fresh_run_dir(run_dir: Path, algo_name: str) -> None:
   held = [name for name in ("checkpoints", "policy") if any((run_dir / name).glob("*"))]
   held += ["metrics.csv"] if (run_dir / "metrics.csv").exists() else []
   if held:
-    go_on = f"add resume={run_dir} to continue it, " if algo_name == "ppo" else ""
-    if checkpoint.latest(run_dir / "checkpoints") is None:  # stopped before its first checkpoint was whole
+    resumable = checkpoint.latest(run_dir / "checkpoints") is not None  # not a half-written one (orbax's -tmp)
+    if not resumable and checkpoint.latest(run_dir / "policy") is None:  # stopped before its first checkpoint
       raise ConfigError(f"run_dir {run_dir} holds a run stopped before its first checkpoint ({', '.join(held)}), "
                         "nothing to resume: delete it, or choose another run_dir")
+    go_on = f"add resume={run_dir} to continue it, " if algo_name == "ppo" and resumable else ""
     raise ConfigError(f"run_dir {run_dir} already holds a run ({', '.join(held)}): {go_on}delete it, "
                       "or choose another run_dir")
 

@@ -133,6 +133,11 @@ def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
   assert result.returncode == 2 and result.stderr.strip() == (
     f"error: run_dir {half} holds a run stopped before its first checkpoint (checkpoints, metrics.csv), nothing "
     "to resume: delete it, or choose another run_dir"), result.stderr
+  copied = tmp_path / "copied"  # a run copied without checkpoints/ (for render): nothing to resume either
+  (copied / "policy" / "8").mkdir(parents=True)
+  result = train("algo=ppo", f"run_dir={copied}", timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == (
+    f"error: run_dir {copied} already holds a run (policy): delete it, or choose another run_dir"), result.stderr
   blocker = tmp_path / "file"
   blocker.write_text("")
   result = train(f"run_dir={blocker / 'run'}", timeout=120)
