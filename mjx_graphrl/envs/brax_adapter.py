@@ -86,6 +86,11 @@ class BraxEnv(Env):
     inner = BraxState(state.pipeline_state, state.obs["state"], state.reward, state.done, state.metrics,
                       state.info["brax"])
     s = self.env.step(inner, action)
+    # A blown-up env (NaN physics) must not poison the batch: zero its reward and metrics, and end it
+    # (AutoReset then restarts it), as the creatures do.
+    finite = jnp.all(jnp.isfinite(s.obs)) & jnp.isfinite(s.reward)
+    s = s.replace(reward=jnp.where(finite, s.reward, 0.0), done=jnp.where(finite, s.done, 1.0),
+                  metrics=jax.tree_util.tree_map(lambda m: jnp.where(finite, m, jnp.zeros_like(m)), s.metrics))
     steps = state.info["steps"] + 1
     timeout = steps >= self.config.episode_length
     done = jnp.maximum(s.done, timeout.astype(jnp.float32))
