@@ -62,7 +62,7 @@ for _ in range(args.rounds):
     run["state"] = jax.block_until_ready(run["exe"](run["state"]))
     run["times"].append(time.perf_counter() - t)
 lines = [json.dumps({"remat": False, "unroll_bptt": False, **run["over"], "num_envs": args.num_envs,
-                     "precision": args.precision, "device": jax.devices()[0].device_kind, "jax": jax.__version__,
+                     "precision": policy.precision, "device": jax.devices()[0].device_kind, "jax": jax.__version__,
                      "compile_s": round(run["compile_s"], 1),
                      "temp_MB": round(run["exe"].memory_analysis().temp_size_in_bytes / 1e6),
                      "update_s_median": round(statistics.median(run["times"]), 4),
