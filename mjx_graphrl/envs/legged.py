@@ -97,7 +97,9 @@ class LeggedConfig:
   """Joint angles get U(-s, s) noise at reset, all velocities N(0, s^2)."""
   randomize_mass: float = 0.0
   """Domain randomization: each body's mass and inertia scaled by U(1 - r, 1 + r) per episode (drawn at
-  reset: under Brax's own trainer, whose auto-reset restores each env's first state, once per env)."""
+  reset: under Brax's own trainer, whose auto-reset restores each env's first state, once per env). The
+  constraint solver's softness keeps the nominal masses' inverse weights (MJX's body_invweight0 and
+  dof_invweight0, which MuJoCo computes once at compile time), as in MuJoCo Playground's randomizers."""
   randomize_friction: float = 0.0
   """Domain randomization: the feet's sliding friction scaled by U(1 - r, 1 + r) per episode (as mass)."""
   flat_obs: bool = False
