@@ -99,7 +99,7 @@ class LeggedConfig:
   """Domain randomization: each body's mass and inertia scaled by U(1 - r, 1 + r) per episode (drawn at
   reset: under Brax's own trainer, whose auto-reset restores each env's first state, once per env). The
   constraint solver's softness keeps the nominal masses' inverse weights (MJX's body_invweight0 and
-  dof_invweight0, which MuJoCo computes once at compile time), as in MuJoCo Playground's randomizers."""
+  dof_invweight0, which MuJoCo computes once, at qpos0, when it compiles the model)."""
   randomize_friction: float = 0.0
   """Domain randomization: the feet's sliding friction scaled by U(1 - r, 1 + r) per episode (as mass)."""
   flat_obs: bool = False
