@@ -97,13 +97,18 @@ class NaNExpert(ConsensusEnv):
     return jnp.full((self.num_robots, 2), jnp.nan)
 
 
-def test_non_finite_updates_are_skipped_and_params_stay_finite():
-  env = NaNExpert(make_env("consensus", num_robots=4).config)
+def one_bc_update(env_class, **config):
+  """One update of BC with a small gcn on 4 robots, 2 envs x 4 steps: (policy, state before, after, metrics)."""
+  env = env_class(make_env("consensus", num_robots=4).config)
   policy = make_policy("gcn", env, hidden_size=8)
-  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=3, batch_size=4, mode="bc")
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, mode="bc", **config)
   init, update, _ = make_imitation(config, env, policy)
   state = init(jax.random.PRNGKey(0))
-  new, metrics = jax.jit(update)(state)
+  return (policy, state, *jax.jit(update)(state))
+
+
+def test_non_finite_updates_are_skipped_and_params_stay_finite():
+  _, state, new, metrics = one_bc_update(NaNExpert, sgd_steps=3, batch_size=4)
   assert int(metrics["skipped_updates"]) == 3
   for a, b in zip(jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(new.params)):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -117,22 +122,14 @@ class PartlyNaNExpert(ConsensusEnv):  # a NaN label at every other step
 
 def test_the_logged_loss_is_the_mean_of_the_applied_steps():
   """One skipped SGD step's NaN once made the iteration's logged loss NaN, though the others trained."""
-  env = PartlyNaNExpert(make_env("consensus", num_robots=4).config)
-  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=8, batch_size=1, mode="bc")
-  init, update, _ = make_imitation(config, env, make_policy("gcn", env, hidden_size=8))
-  _, metrics = jax.jit(update)(init(jax.random.PRNGKey(0)))
+  *_, metrics = one_bc_update(PartlyNaNExpert, sgd_steps=8, batch_size=1)
   assert 0 < int(metrics["skipped_updates"]) < 8, metrics["skipped_updates"]
   assert np.isfinite(float(metrics["loss"])) and float(metrics["loss"]) > 0
 
 
 def test_a_non_finite_label_is_left_out_of_the_minibatch_not_the_whole_step():
   """A NaN expert label once stayed in the DAgger buffer and made every minibatch that drew it skip."""
-  env = PartlyNaNExpert(make_env("consensus", num_robots=4).config)
-  policy = make_policy("gcn", env, hidden_size=8)
-  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=8, batch_size=8, mode="bc")
-  init, update, _ = make_imitation(config, env, policy)
-  state = init(jax.random.PRNGKey(0))
-  new, metrics = jax.jit(update)(state)
+  policy, state, new, metrics = one_bc_update(PartlyNaNExpert, sgd_steps=8, batch_size=8)
   assert int(metrics["nonfinite_transitions"]) == 4  # every other step of each env's four
   assert int(metrics["skipped_updates"]) == 0
   assert np.isfinite(float(metrics["loss"]))
