@@ -1,13 +1,13 @@
-"""Figures written into run directories (matplotlib, no display needed)."""
+"""Figures written into run directories (matplotlib, no display needed).
+
+Every figure here is a `matplotlib.figure.Figure` of its own, never pyplot's: nothing selects a backend
+or keeps a figure alive, so a notebook or script that imports this keeps its own plotting setup."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 
@@ -18,8 +18,9 @@ def plot_consensus_curves(curves: dict, path: str | Path, title: str = "") -> No
   sizes = sorted({n for _, n in curves})
   cols = min(3, len(topologies))
   rows = (len(topologies) + cols - 1) // cols
-  fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False, sharey=True)
-  colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+  fig = Figure(figsize=(4.2 * cols, 3.2 * rows))
+  axes = fig.subplots(rows, cols, squeeze=False, sharey=True)
+  colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
   for ax, topology in zip(axes.flat, topologies):
     for i, n in enumerate(sizes):
       c = curves.get((topology, n))
@@ -39,19 +40,18 @@ def plot_consensus_curves(curves: dict, path: str | Path, title: str = "") -> No
     fig.suptitle(title)
   fig.tight_layout()
   fig.savefig(path, dpi=110)
-  plt.close(fig)
 
 
 def plot_metric(steps, values, path: str | Path, ylabel: str, xlabel: str = "iteration", log: bool = False) -> None:
   """One training curve."""
-  fig, ax = plt.subplots(figsize=(5, 3.2))
+  fig = Figure(figsize=(5, 3.2))
+  ax = fig.subplots()
   (ax.semilogy if log else ax.plot)(steps, values)
   ax.set_xlabel(xlabel)
   ax.set_ylabel(ylabel)
   ax.grid(True, alpha=0.3)
   fig.tight_layout()
   fig.savefig(path, dpi=110)
-  plt.close(fig)
 
 
 def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = "") -> Figure | None:
@@ -73,7 +73,7 @@ def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = 
   train = column("episode_return")
   if not evals and not train:
     return None
-  fig = Figure(figsize=(6, 3.6))  # no pyplot: a figure of its own, whatever backend the caller has
+  fig = Figure(figsize=(6, 3.6))
   ax = fig.subplots()
   if train:
     ax.plot(*zip(*train), color="0.6", lw=0.8, label="training episodes (mean)")

@@ -319,6 +319,13 @@ def test_the_learning_curve_plots_the_finite_returns_of_metrics_csv(tmp_path):
   assert lines["training episodes (mean)"] == ([200.0, 300.0], [5.0, 6.0])
   assert lines["evaluation (mean of 2 seeds)"] == ([200.0, 400.0], [7.0, 9.0])
   assert len(lines) == 4  # and one thin line per seed
+  # Drawing leaves the caller's backend alone (a notebook's inline one, say): plots.py once selected Agg.
+  script = ("import matplotlib; matplotlib.use('svg'); import mjx_graphrl.studies.common; "
+            "from mjx_graphrl import plots; "
+            f"plots.plot_learning_curve({str(tmp_path / 'metrics.csv')!r}, {str(tmp_path / 'again.png')!r}); "
+            "print(matplotlib.get_backend())")
+  result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=False)
+  assert result.stdout.strip() == "svg", result.stderr[-2000:]
   (tmp_path / "empty.csv").write_text(header + "1,100,nan,nan,,,\n")
   assert plot_learning_curve(tmp_path / "empty.csv", tmp_path / "none.png") is None
   assert not (tmp_path / "none.png").exists()

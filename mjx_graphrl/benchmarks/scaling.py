@@ -125,9 +125,10 @@ def run_one(devices: int, args, run_dir: Path) -> tuple[dict, list[dict]]:
 
 def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
   """Evaluation return over env steps, one line per run: runs[label] = read_chunks(...)."""
-  from mjx_graphrl.plots import plt
+  from matplotlib.figure import Figure
 
-  fig, ax = plt.subplots(figsize=(5.5, 3.5))
+  fig = Figure(figsize=(5.5, 3.5))  # no pyplot, as plots.py
+  ax = fig.subplots()
   for label, chunks in runs.items():
     ax.plot([c["env_steps"] for c in chunks], [c["eval_return"] for c in chunks], "o-", label=label)
   ax.set_xlabel("env steps")
@@ -138,7 +139,6 @@ def plot_curves(runs: dict[str, list[dict]], path: Path, title: str) -> None:
   fig.tight_layout()
   Path(path).parent.mkdir(parents=True, exist_ok=True)
   fig.savefig(path, dpi=110)
-  plt.close(fig)
 
 
 def gpu_names() -> list[str]:

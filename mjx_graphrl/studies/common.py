@@ -285,23 +285,19 @@ def plot_return_curves(ax, curves: dict[str, tuple[np.ndarray, np.ndarray]], tit
 
 
 def figure(num: int, cols: int = 3, size: tuple[float, float] = (4.6, 3.4)):
-  """A grid of `num` panels (the unused ones switched off)."""
-  import matplotlib.pyplot as plt
-
-  from mjx_graphrl import plots  # noqa: F401  (selects the Agg backend)
+  """A grid of `num` panels (the unused ones switched off), on a Figure of its own (no pyplot, as plots.py)."""
+  from matplotlib.figure import Figure
 
   cols = min(cols, num)
   rows = (num + cols - 1) // cols
-  fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+  fig = Figure(figsize=(size[0] * cols, size[1] * rows))
+  axes = fig.subplots(rows, cols, squeeze=False)
   for ax in list(axes.flat)[num:]:
     ax.axis("off")
   return fig, list(axes.flat)[:num]
 
 
 def save(fig, path: Path) -> Path:
-  import matplotlib.pyplot as plt
-
   fig.tight_layout()
   fig.savefig(path, dpi=110)
-  plt.close(fig)
   return path
