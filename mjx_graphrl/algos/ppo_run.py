@@ -185,13 +185,13 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   if not main:  # the other processes of a multi-host run: process 0 reports
     return {**last, "interrupted": interrupted}
   wall = time.perf_counter() - t0
-  if (run_dir / "metrics.csv").is_file():  # the whole run's curve, the resumed parts included
+  if (run_dir / "metrics.csv").is_file():  # this run dir's rows: the whole run where it was resumed in place
     from mjx_graphrl import plots
 
     try:
       plots.plot_learning_curve(run_dir / "metrics.csv", run_dir / "returns.png", f"{label} {policy_name} (PPO)")
-    except OSError as e:  # all else is written by now: a figure not drawn must not fail the run
-      print(f"note: returns.png not written: {e}", flush=True)
+    except Exception as e:  # all else is written by now: a figure not drawn must not fail the run
+      print(f"note: returns.png not written: {type(e).__name__}: {e}", flush=True)
   status = "interrupted" if interrupted else "done"
   ret = last.get("eval_return", float("nan"))
   print(f"{status}: {label} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
