@@ -76,7 +76,7 @@ def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = 
   fig = Figure(figsize=(6, 3.6))
   ax = fig.subplots()
   if train:
-    ax.plot(*zip(*train), color="0.6", lw=0.8, label="training episodes (mean)")
+    ax.plot(*zip(*train), ".-", color="0.6", lw=0.8, ms=3, label="training episodes (mean)")  # (a lone point too)
   seeds = sorted((k for k in rows[0] if k.startswith("eval_return_seed")), key=lambda k: int(k[16:]))
   if len(seeds) > 1:
     for k in seeds:
