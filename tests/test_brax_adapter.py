@@ -32,7 +32,7 @@ def test_ant_time_limit_and_restart_from_the_stored_first_state():
 
 
 def test_a_blown_up_ant_is_ended_with_a_zero_reward_and_restarted():
-  """A NaN in Brax's physics once gave a NaN reward (and no end unless Brax's health check caught it)."""
+  """A NaN in Brax's physics once gave a NaN reward and no end (Brax's ant health check passes a NaN height)."""
   env = make_env("ant")
   auto = AutoReset(env)
   s0 = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 2))
