@@ -23,7 +23,7 @@ from flax import struct
 
 from mjx_graphrl.config import check
 from mjx_graphrl.envs.base import Env, State
-from mjx_graphrl.envs.wrappers import AutoReset
+from mjx_graphrl.envs.wrappers import AutoReset, select
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies.base import Policy
 
@@ -130,8 +130,7 @@ def imitation_loss(policy: Policy, params, batch: Transition) -> jax.Array:
   DAgger buffer and spoil every minibatch that draws it. NaN when no row is finite (the step is skipped)."""
   valid = finite_rows(batch)
   # Zero the bad rows before the forward pass: masking only the loss leaves 0 * NaN in the gradient.
-  clean = jax.tree_util.tree_map(
-    lambda x: jnp.where(valid.reshape(-1, *([1] * (x.ndim - 1))), x, jnp.zeros_like(x)), batch)
+  clean = select(valid, batch, jax.tree_util.tree_map(jnp.zeros_like, batch))
   _, out = jax.vmap(policy.apply, in_axes=(None, 0, None))(params, clean.obs, ())
   per_row = jnp.mean((out.mean - clean.expert).reshape(valid.shape[0], -1) ** 2, axis=1)
   return jnp.sum(jnp.where(valid, per_row, 0.0)) / jnp.sum(valid)
