@@ -61,16 +61,18 @@ def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = 
   row has a finite return yet."""
   import csv
 
+  from mjx_graphrl.logger import evaluation_rows
+
   with Path(metrics_csv).open() as f:
     rows = list(csv.DictReader(f))
+  eval_rows = evaluation_rows(metrics_csv)
 
-  def column(name, only_eval=False):
-    pts = [(float(r["env_steps"]), float(r[name])) for r in rows
-           if r.get(name) not in (None, "") and (r.get("eval_length") or not only_eval)]
+  def column(name, rows):
+    pts = [(float(r["env_steps"]), float(r[name])) for r in rows if r.get(name) not in (None, "")]
     return [p for p in pts if p[1] == p[1]]  # NaN: no episode ended / no evaluation
 
-  evals = column("eval_return", only_eval=True)
-  train = column("episode_return")
+  evals = column("eval_return", eval_rows)
+  train = column("episode_return", rows)
   if not evals and not train:
     return None
   fig = Figure(figsize=(6, 3.6))
@@ -80,7 +82,7 @@ def plot_learning_curve(metrics_csv: str | Path, path: str | Path, title: str = 
   seeds = sorted((k for k in rows[0] if k.startswith("eval_return_seed")), key=lambda k: int(k[16:]))
   if len(seeds) > 1:
     for k in seeds:
-      if pts := column(k, only_eval=True):
+      if pts := column(k, eval_rows):
         ax.plot(*zip(*pts), color="C0", lw=0.6, alpha=0.4)
   if evals:
     label = f"evaluation (mean of {len(seeds)} seeds)" if len(seeds) > 1 else "evaluation"
