@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from mjx_graphrl.algos.losses import update_is_finite
 from mjx_graphrl.config import check
 from mjx_graphrl.envs.base import Env, State
 from mjx_graphrl.envs.wrappers import AutoReset, select
@@ -187,8 +188,7 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
       loss, grads = jax.value_and_grad(lambda p: imitation_loss(policy, p, batch))(params)
       updates, new_opt = optimizer.update(grads, opt_state, params)
       new_params = optax.apply_updates(params, updates)
-      finite = jnp.isfinite(loss) & jnp.all(jnp.array(
-        [jnp.all(jnp.isfinite(g)) for g in jax.tree_util.tree_leaves(grads)]))
+      finite = update_is_finite(loss, grads)
       keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
       return (keep(new_params, params), keep(new_opt, opt_state), skipped + (~finite)), (loss, finite)
     (params, opt_state, skipped), losses = jax.lax.scan(

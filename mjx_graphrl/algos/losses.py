@@ -1,4 +1,5 @@
-"""PPO's pure pieces: action distribution, GAE and the clipped-surrogate loss.
+"""PPO's pure pieces: action distribution, GAE and the clipped-surrogate loss (and the finite-update
+guard imitation shares).
 
 Shapes: T time, B envs, A action size. Every function is pure and jittable.
 """
@@ -105,3 +106,10 @@ def ppo_objective(new_logp, old_logp, advantages, values, old_values, targets, e
     "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > clip_eps).astype(jnp.float32)),
   }
   return loss, metrics
+
+
+def update_is_finite(loss: jax.Array, grads) -> jax.Array:
+  """True (a bool scalar) when the loss and every gradient leaf are finite: both learners skip an
+  SGD step otherwise, so params never become NaN."""
+  leaves = jax.tree_util.tree_leaves(grads)
+  return jnp.isfinite(loss) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in leaves] or [jnp.array(True)]))

@@ -155,11 +155,6 @@ class PPOFunctions(NamedTuple):
   evaluate: Any
 
 
-def _tree_all_finite(tree) -> jax.Array:
-  leaves = jax.tree_util.tree_leaves(tree)
-  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves])) if leaves else jnp.array(True)
-
-
 def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFunctions:
   """Build the jittable PPO functions. `shard(tree)` optionally constrains env-batched leaves to a
   device sharding along their leading axis (see `device_sharding`); None keeps one device."""
@@ -260,7 +255,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     updates, new_opt = optimizer.update(grads, opt_state, params)
     if lr_at:  # adam(1.0) scaled by the rate of this step (adam is linear in its rate)
       updates = jax.tree_util.tree_map(lambda u: lr_at(step) * u, updates)
-    finite = jnp.isfinite(loss) & _tree_all_finite(grads)
+    finite = losses.update_is_finite(loss, grads)
     # Logged: every finite minibatch before the stop, the one whose KL tripped it included (leaving it
     # out would keep the logged approx_kl below the threshold whenever the stop fires).
     logged = finite & ~stop
