@@ -179,8 +179,9 @@ def untrained(env_name: str, policy_name: str | None = None, env_overrides: dict
   env = make_env(env_name, **(env_overrides or {}))
   policy_name = policy_name or DEFAULT_POLICY.get(env_name, "recgcn")
   policy = make_policy(policy_name, env, **(policy_overrides or {}))
-  obs = env.reset(jax.random.PRNGKey(seed)).obs
-  params = policy.init(jax.random.PRNGKey(seed + 1), obs)
+  # Jitted: run op by op, Brax's ant reset took 37 s on a 2-core CPU (legged18's 15 s), 5 s compiled.
+  params = jax.jit(lambda k_env, k_params: policy.init(k_params, env.reset(k_env).obs))(
+    jax.random.PRNGKey(seed), jax.random.PRNGKey(seed + 1))
   return LoadedPolicy(env_name, env, policy, params, None, not _is_swarm(env), env_label(env_name, env_overrides or {}))
 
 
@@ -282,7 +283,8 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
     renderer = _renderer_class(mujoco)(model, height, width)
   except Exception as e:  # no GL context: say what to install instead of PyOpenGL's traceback
     raise RuntimeError(
-      f"render: MuJoCo could not open an offscreen GL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {e}. "
+      f"render: MuJoCo could not open an offscreen GL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
+      f"{str(e).rstrip('.')}. "
       "On a CPU machine: apt-get install -y libosmesa6 and MUJOCO_GL=osmesa; on an NVIDIA GPU: MUJOCO_GL=egl "
       "and GLVND's loaders libEGL.so.1 and libOpenGL.so.0 (apt-get install -y libegl1 libopengl0; the driver "
       "brings only libEGL_nvidia; the README's 'Notebooks, studies and videos' says how without root); "
