@@ -19,6 +19,7 @@ from pathlib import Path
 import jax
 
 from mjx_graphrl.algos.ppo import make_train
+from mjx_graphrl.benchmarks.common import machine_info
 from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
@@ -62,7 +63,7 @@ for _ in range(args.rounds):
     run["state"] = jax.block_until_ready(run["exe"](run["state"]))
     run["times"].append(time.perf_counter() - t)
 lines = [json.dumps({"remat": False, "unroll_bptt": False, **run["over"], "num_envs": args.num_envs,
-                     "precision": policy.precision, "device": jax.devices()[0].device_kind, "jax": jax.__version__,
+                     "precision": policy.precision, **machine_info(),
                      "compile_s": round(run["compile_s"], 1),
                      "temp_MB": round(run["exe"].memory_analysis().temp_size_in_bytes / 1e6),
                      "update_s_median": round(statistics.median(run["times"]), 4),

@@ -21,6 +21,7 @@ import time
 import jax
 
 from mjx_graphrl.algos.ppo import make_train
+from mjx_graphrl.benchmarks.common import machine_info
 from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
@@ -89,8 +90,8 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
 wall_ms = (max(e for _, e in spans) - min(s for s, _ in spans)) / 1e6 if spans else float("nan")
 top = sorted(by_op.items(), key=lambda kv: -kv[1][0])[:40]
 result = {
-  "policy": name, "precision": policy.precision, "extra": extra, "device": str(jax.devices()[0].device_kind),
-  "jax": jax.__version__, "untraced_update_s": times, "traced_update_s": traced_s,
+  "policy": name, "precision": policy.precision, "extra": extra, **machine_info(),
+  "untraced_update_s": times, "traced_update_s": traced_s,
   "kernel_ms_per_update": busy / 2, "trace_span_ms_per_update": wall_ms / 2, "kernels_per_update": len(spans) / 2,
   "by_kind_ms_per_update": {k: v / 2 for k, v in by_kind.items()},
   "top_ops": [{"op": op, "ms_per_update": ms / 2, "calls_per_update": n / 2, "hlo_op": kern}
