@@ -384,3 +384,23 @@ def test_scaling_reads_a_chunk_whose_evaluation_is_nan_as_its_own(tmp_path):
     "update,env_steps,eval_return,eval_length,env_steps_per_s,chunk_s\n"
     "1,10,,,,\n2,20,5.0,10,4.0,5.0\n3,30,,,,\n4,40,nan,10,4.0,5.0\n5,50,,,,\n6,60,7.0,10,4.0,5.0\n")
   assert [c["updates"] for c in read_chunks(tmp_path / "metrics.csv")] == [2, 2, 2]  # not [2, 4]
+
+
+def test_ppo_brax_part_keeps_our_ant_row_when_brax_is_cut_off(tmp_path, monkeypatch):
+  """A device lease that ends during Brax's trainer used to lose our measured ant run with it."""
+  from mjx_graphrl.benchmarks import ppo
+
+  ours = {"steady_steps_per_s": 123.0, "reward": 4.5, "wall_s": 6.0, "env_steps": 7}
+  monkeypatch.setattr(ppo, "train_timed", lambda *a, **k: ours)
+
+  def cut_off(*args, **kwargs):
+    raise KeyboardInterrupt  # as if the run were stopped during Brax's training
+
+  monkeypatch.setattr(ppo, "brax_baseline", cut_off)
+  out = tmp_path / "ppo.jsonl"
+  with pytest.raises(KeyboardInterrupt):
+    ppo.main(["--parts", "brax", "--out", str(out)])
+  rows = [json.loads(line) for line in out.read_text().splitlines()]
+  assert [r["benchmark"] for r in rows] == ["ppo_ant_ours"]
+  assert rows[0]["steady_steps_per_s"] == 123.0 and rows[0]["reward"] == 4.5 and rows[0]["num_envs"] == 4096
+  assert "device" in rows[0] and "versions" in rows[0]

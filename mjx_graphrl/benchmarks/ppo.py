@@ -3,7 +3,8 @@
 Parts (choose with --parts):
   brax     our PPO + MLP on Brax's ant (mjx) vs Brax's own PPO trainer, Brax's notebook settings
            (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
-           lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each.
+           lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each (rows: ours alone,
+           "ppo_ant_ours", as soon as it is measured; then both, "ppo_vs_brax_ant").
   policies legged18 with mlp, recgcn and gcn (--policies picks; one recgcn run per --recgcn-precisions):
            training env-steps/s and the ratio to raw stepping of the same env and batch; each run is
            seed 001's whole budget (10M steps), timed with compile (train wall: through the last
@@ -244,9 +245,11 @@ def main(argv: list[str]) -> int:
     hidden = (256, 256)
     ours = train_timed(ant_cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
                        args.chunks, args.warmup_chunks)
-    # Printed now, so that a run cut off during Brax's training still shows ours.
+    # Printed and written now, so that a run cut off during Brax's training (a device lease ending)
+    # still keeps ours; the side-by-side row follows once Brax's is measured.
     print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
           f"wall {ours['wall_s']:.0f} s; now Brax's trainer", file=sys.stderr, flush=True)
+    write_jsonl([{"benchmark": "ppo_ant_ours", "num_envs": n_env, **ours, **info}], args.out)
     brax = brax_baseline(args.ant_steps, args.chunks + 1, n_env, args.warmup_chunks, hidden)  # as many epochs as chunks
     rows.append({"benchmark": "ppo_vs_brax_ant", "num_envs": n_env, "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
