@@ -273,7 +273,7 @@ def _frame_bar(n: int):
 def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height: int) -> np.ndarray:
   """MuJoCo renders of a creature: qpos [T, nq], qvel [T, nv] -> frames [T, height, width, 3] uint8,
   from a camera tracking the creature's centre of mass (its root body's subtree), at azimuth 120 degrees
-  and 20 degrees above."""
+  and 20 degrees above. Brax's ant (mjx backend) is drawn the same way."""
   import mujoco
 
   model = _render_model(env)
@@ -289,12 +289,14 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
       "and GLVND's loaders libEGL.so.1 and libOpenGL.so.0 (apt-get install -y libegl1 libopengl0; the driver "
       "brings only libEGL_nvidia; the README's 'Notebooks, studies and videos' says how without root); "
       "set MUJOCO_GL before anything imports mujoco") from e
-  segments = env.spec.num_segments
   camera = mujoco.MjvCamera()
   camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-  # The head body is the root of the whole creature: tracking it follows the creature's centre of mass.
-  camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "seg0")
-  camera.distance = 1.6 + 0.45 * segments
+  if hasattr(env, "spec"):  # a creature: its head body is the root of the whole creature
+    camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "seg0")
+    camera.distance = 1.6 + 0.45 * env.spec.num_segments
+  else:  # a Brax env (the ant): its first body (the torso) is the robot's root; ~1 m across
+    camera.trackbodyid = 1
+    camera.distance = 3.0
   camera.azimuth, camera.elevation = 120.0, -20.0
   data = mujoco.MjData(model)
   frames = np.empty((len(qpos), height, width, 3), np.uint8)
@@ -443,7 +445,7 @@ def render(loaded: LoadedPolicy, out: str | Path, config: RenderConfig = RenderC
   out = Path(out)
   check_writable(out)  # before the rollout compiles
   env = loaded.env
-  if not (_is_swarm(env) or hasattr(env, "mj_model")):  # likewise (Brax's ant once rolled out first)
+  if not (_is_swarm(env) or hasattr(env, "mj_model")):  # likewise (a Brax env once rolled out first)
     raise ConfigError(f"render: env '{loaded.env_name}' has no MuJoCo model or swarm positions to draw")
   every = config.every or max(1, round(1.0 / (config.fps * env.dt)))
   traj = rollout(loaded, config.steps, jax.random.PRNGKey(config.seed))

@@ -170,8 +170,23 @@ def test_mp4_without_its_writer_fails_before_the_rollout(tmp_path, monkeypatch):
     render(untrained("consensus", "consensus", {"num_robots": 4}), tmp_path / "x.mp4")
   monkeypatch.undo()
   monkeypatch.setattr(render_module, "rollout", no_rollout)  # an env with nothing to draw: refused first too
+  from mjx_graphrl.envs import make_env
+  from mjx_graphrl.render import LoadedPolicy
+
+  no_qpos = make_env("ant", backend="generalized")  # Brax's own pipeline: its states carry no qpos
   with pytest.raises(ConfigError, match="render: env 'ant' has no MuJoCo model or swarm positions to draw"):
-    render(untrained("ant", "mlp"), tmp_path / "x.gif")
+    render(LoadedPolicy("ant", no_qpos, None, None, None, True), tmp_path / "x.gif")
+
+
+@needs_osmesa
+def test_brax_ant_renders_with_mujoco(tmp_path):
+  """Brax's ant (mjx backend), the env of the PPO-vs-Brax benchmark, is drawn like the creatures."""
+  out = tmp_path / "ant.gif"
+  result = cli("--untrained", "--env", "ant", "--policy", "mlp", "--steps", "4", "--every", "1",
+               "--width", "120", "--height", "90", "--out", str(out))
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert f"wrote {out}: 5 frames" in result.stdout
+  assert_moving_video(gif_frames(out), 5, 90, 120)
 
 
 def test_ctrl_c_while_writing_keeps_the_old_video_and_no_partial_file(tmp_path, monkeypatch, capsys):

@@ -56,6 +56,14 @@ class BraxEnv(Env):
   def dt(self) -> float:
     return float(self.env.dt)
 
+  @property
+  def mj_model(self):
+    """The MjModel that Brax's mjx backend steps (what `render` draws; its state's qpos/qvel fit it).
+    Other backends' states carry no qpos, so they have none to draw."""
+    if self.config.backend != "mjx":
+      raise AttributeError(f"brax env '{self.config.name}' on the {self.config.backend} backend has no MjModel to draw")
+    return self.env.sys.mj_model
+
   def _wrap(self, s, info) -> State:
     # Strong float32 scalars: Brax's reset returns weakly typed zeros, which a scan carry rejects.
     f32 = lambda x: jax.lax.convert_element_type(x, jnp.float32)  # noqa: E731
