@@ -294,8 +294,8 @@ def creature_frames(env, qpos: np.ndarray, qvel: np.ndarray, width: int, height:
   if hasattr(env, "spec"):  # a creature: its head body is the root of the whole creature
     camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "seg0")
     camera.distance = 1.6 + 0.45 * env.spec.num_segments
-  else:  # a Brax env (the ant): its first body (the torso) is the robot's root; ~1 m across
-    camera.trackbodyid = 1
+  else:  # a Brax env (the ant): its torso, else its first body, is the robot's root; ~1 m across
+    camera.trackbodyid = max(1, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso"))
     camera.distance = 3.0
   camera.azimuth, camera.elevation = 120.0, -20.0
   data = mujoco.MjData(model)

@@ -58,10 +58,11 @@ class BraxEnv(Env):
 
   @property
   def mj_model(self):
-    """The MjModel that Brax's mjx backend steps (what `render` draws; its state's qpos/qvel fit it).
-    Other backends' states carry no qpos, so they have none to draw."""
+    """The MjModel whose qpos/qvel the states of Brax's mjx backend carry (what `render` draws). Other
+    backends' states carry q/qd instead, so for them there is no model to draw them with."""
     if self.config.backend != "mjx":
-      raise AttributeError(f"brax env '{self.config.name}' on the {self.config.backend} backend has no MjModel to draw")
+      raise AttributeError(f"brax env '{self.config.name}' on the {self.config.backend} backend: its states carry "
+                           "no qpos/qvel, so only backend=mjx has a model to draw them with")
     return self.env.sys.mj_model
 
   def _wrap(self, s, info) -> State:
