@@ -189,8 +189,8 @@ def make_imitation(config: ImitationConfig, env: Env, policy: Policy):
       updates, new_opt = optimizer.update(grads, opt_state, params)
       new_params = optax.apply_updates(params, updates)
       finite = update_is_finite(loss, grads)
-      keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, old)
-      return (keep(new_params, params), keep(new_opt, opt_state), skipped + (~finite)), (loss, finite)
+      params, opt_state = select(finite, new_params, params), select(finite, new_opt, opt_state)
+      return (params, opt_state, skipped + (~finite)), (loss, finite)
     (params, opt_state, skipped), losses = jax.lax.scan(
       sgd_step, (params, opt_state, jnp.zeros((), jnp.int32)), jax.random.split(key, config.sgd_steps))
     return params, opt_state, skipped, losses

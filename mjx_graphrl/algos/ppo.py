@@ -26,7 +26,7 @@ from mjx_graphrl.algos import losses
 from mjx_graphrl.algos import normalization as norm
 from mjx_graphrl.config import check
 from mjx_graphrl.envs.base import Env, State
-from mjx_graphrl.envs.wrappers import AutoReset
+from mjx_graphrl.envs.wrappers import AutoReset, select
 from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies.base import Policy, reset_hidden
 
@@ -262,8 +262,7 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
     if cfg.target_kl > 0:  # early stop, kept jittable: every later step of this update is masked
       stop = stop | (metrics["approx_kl"] > 1.5 * cfg.target_kl)
     apply = finite & ~stop
-    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(apply, a, b), new, old)  # noqa: E731
-    params, opt_state = pick(optax.apply_updates(params, updates), params), pick(new_opt, opt_state)
+    params, opt_state = select(apply, optax.apply_updates(params, updates), params), select(apply, new_opt, opt_state)
     metrics = {**metrics, "loss": loss, "applied": apply.astype(jnp.float32), "logged": logged.astype(jnp.float32)}
     return (params, opt_state, stop, skipped + (~finite & ~masked).astype(jnp.int32)), metrics
 
