@@ -365,8 +365,6 @@ def test_seeds_part_divides_by_the_one_seed_run_whatever_the_order(monkeypatch, 
   (["--parts", "seeds", "--seed-updates", "1"],
    "--seed-updates: 1 update(s) make 1 chunk(s), none after the 1 warm-up"),
   (["--parts", "brax", "--num-envs", "3"], "--parts brax: --num-envs x 16 sequences must split into 32 minibatches"),
-  (["--parts", "brax", "--ant-steps", "400000", "--chunks", "4", "--warmup-chunks", "2"],
-   "--ant-steps: 1 update(s) make 1 chunk(s), none after the 2 warm-up"),
 ])
 def test_ppo_benchmark_refuses_budgets_without_a_steady_chunk(args, message, capsys):
   """Such a run's "steady" rate was the compile chunk's (or, for Brax, NaN)."""
@@ -384,6 +382,34 @@ def test_scaling_reads_a_chunk_whose_evaluation_is_nan_as_its_own(tmp_path):
     "update,env_steps,eval_return,eval_length,env_steps_per_s,chunk_s\n"
     "1,10,,,,\n2,20,5.0,10,4.0,5.0\n3,30,,,,\n4,40,nan,10,4.0,5.0\n5,50,,,,\n6,60,7.0,10,4.0,5.0\n")
   assert [c["updates"] for c in read_chunks(tmp_path / "metrics.csv")] == [2, 2, 2]  # not [2, 4]
+
+
+@pytest.mark.parametrize("ant_steps,chunks,updates", [(30_000_000, 10, 100), (400_000, 4, 4), (327_680 * 20, 10, 20)])
+def test_ppo_brax_part_trains_ours_and_brax_for_the_same_steps(ant_steps, chunks, updates, monkeypatch):
+  """Brax rounds its budget up to whole updates per epoch, ours rounded down: at 30M steps ours trained
+  29.49M against Brax's 32.77M, so its reward was compared after 10% fewer steps."""
+  from mjx_graphrl.benchmarks import ppo
+
+  seen = {}
+
+  def ours(config, env, policy, n_chunks, warmup):
+    seen["ours_updates"] = config.num_updates
+    seen["ours_chunks"] = ppo.num_chunks(config, n_chunks)
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "env_steps": config.total_timesteps}
+
+  def brax(num_timesteps, num_evals, *args):
+    seen["brax_steps"], seen["brax_epochs"] = num_timesteps, num_evals - 1
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "env_steps": num_timesteps}
+
+  monkeypatch.setattr(ppo, "train_timed", ours)
+  monkeypatch.setattr(ppo, "brax_baseline", brax)
+  assert ppo.main(["--parts", "brax", "--ant-steps", str(ant_steps), "--chunks", str(chunks),
+                   "--warmup-chunks", "1"]) == 0
+  per_update = 4096 * 5 * 16
+  assert seen["ours_updates"] == updates and seen["ours_chunks"] == chunks
+  assert seen["brax_steps"] == updates * per_update >= ant_steps and seen["brax_epochs"] == chunks
+  # Brax's own rounding (its ppo/train.py) of what it is given: the same updates, not more
+  assert seen["brax_epochs"] * math.ceil(seen["brax_steps"] / (seen["brax_epochs"] * per_update)) == updates
 
 
 def test_ppo_brax_part_keeps_our_ant_row_when_brax_is_cut_off(tmp_path, monkeypatch):

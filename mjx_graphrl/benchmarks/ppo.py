@@ -3,8 +3,10 @@
 Parts (choose with --parts):
   brax     our PPO + MLP on Brax's ant (mjx) vs Brax's own PPO trainer, Brax's notebook settings
            (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
-           lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each (rows: ours alone,
-           "ppo_ant_ours", as soon as it is measured; then both, "ppo_vs_brax_ant").
+           lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each, rounded up as Brax
+           rounds them, to whole updates in each of --chunks epochs, so that the two train as many
+           steps (rows: ours alone, "ppo_ant_ours", as soon as it is measured; then both,
+           "ppo_vs_brax_ant").
   policies legged18 with mlp, recgcn and gcn (--policies picks; one recgcn run per --recgcn-precisions):
            training env-steps/s and the ratio to raw stepping of the same env and batch; each run is
            seed 001's whole budget (10M steps), timed with compile (train wall: through the last
@@ -105,6 +107,14 @@ def brax_steady_sps(progress: list[dict], warmup_epochs: int) -> float:
   return sum(sps) / len(sps) if sps else float("nan")
 
 
+def brax_budget(num_timesteps: int, epochs: int, steps_per_update: int) -> int:
+  """The env steps Brax's PPO trainer runs when asked for num_timesteps in `epochs` training epochs
+  (num_evals - 1): each epoch gets ceil(num_timesteps / (epochs * steps_per_update)) updates. Ours,
+  given this budget and `epochs` chunks, trains the same updates; given num_timesteps it would round
+  down (to 90 updates of 327,680 for 30M in 10 chunks, against Brax's 100)."""
+  return epochs * -(-num_timesteps // (epochs * steps_per_update)) * steps_per_update
+
+
 def brax_batch_size(num_envs: int) -> int:
   """Brax's batch_size (sequences per minibatch) for ours' update at num_envs: num_envs x num_unrolls
   sequences of unroll_length steps in num_minibatches minibatches (2048 at 4096 envs)."""
@@ -178,7 +188,8 @@ def main(argv: list[str]) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks ppo", description=__doc__)
   parser.add_argument("--parts", nargs="+", default=["brax", "policies", "seeds"],
                       choices=["brax", "policies", "seeds", "breakdown"])
-  parser.add_argument("--ant-steps", type=positive_int, default=30_000_000)
+  parser.add_argument("--ant-steps", type=positive_int, default=30_000_000,
+                      help="part brax: env steps of each trainer, rounded up as Brax does (see above)")
   parser.add_argument("--legged-steps", type=positive_int, default=10_000_000)
   parser.add_argument("--num-envs", type=positive_int, default=4096)
   parser.add_argument("--chunks", type=positive_int, default=10, help="jitted chunks of each training run")
@@ -225,10 +236,10 @@ def main(argv: list[str]) -> int:
     # Each timed run needs a chunk after its warm-up ones, or its "steady" rate would be the compile's.
     budgets = [("--legged-steps", legged_cfg, args.chunks, args.warmup_chunks)] if "policies" in args.parts else []
     budgets += [("--seed-updates", c, 4, 1) for c in seed_cfgs[:1]]
-    ant_cfg = (PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=args.ant_steps, eval_envs=128)
+    ant_steps = brax_budget(args.ant_steps, args.chunks,
+                            n_env * BRAX_SETTINGS["unroll_length"] * BRAX_SETTINGS["num_unrolls"])
+    ant_cfg = (PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=ant_steps, eval_envs=128)
                if "brax" in args.parts else None)
-    if ant_cfg:
-      budgets.append(("--ant-steps", ant_cfg, args.chunks, args.warmup_chunks))
     for flag, c, chunks, warmup in budgets:
       if num_chunks(c, chunks) <= warmup:
         raise ConfigError(f"{flag}: {c.num_updates} update(s) make {num_chunks(c, chunks)} chunk(s), none after the "
@@ -250,7 +261,8 @@ def main(argv: list[str]) -> int:
     print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
           f"wall {ours['wall_s']:.0f} s; now Brax's trainer", file=sys.stderr, flush=True)
     write_jsonl([{"benchmark": "ppo_ant_ours", "num_envs": n_env, **ours, **info}], args.out)
-    brax = brax_baseline(args.ant_steps, args.chunks + 1, n_env, args.warmup_chunks, hidden)  # as many epochs as chunks
+    brax = brax_baseline(ant_cfg.total_timesteps, args.chunks + 1, n_env, args.warmup_chunks,
+                         hidden)  # as many epochs as chunks
     rows.append({"benchmark": "ppo_vs_brax_ant", "num_envs": n_env, "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
