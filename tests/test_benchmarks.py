@@ -367,7 +367,7 @@ def test_seeds_part_divides_by_the_one_seed_run_whatever_the_order(monkeypatch, 
   (["--parts", "brax", "--num-envs", "3"], "--parts brax: --num-envs x 16 sequences must split into 32 minibatches"),
 ])
 def test_ppo_benchmark_refuses_budgets_without_a_steady_chunk(args, message, capsys):
-  """Such a run's "steady" rate was the compile chunk's (or, for Brax, NaN)."""
+  """Such a run's "steady" rate was the compile chunk's; Brax's batch_size must split into its minibatches."""
   from mjx_graphrl.benchmarks import ppo
 
   with pytest.raises(SystemExit) as exit_info:
