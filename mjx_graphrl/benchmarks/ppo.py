@@ -236,10 +236,11 @@ def main(argv: list[str]) -> int:
     # Each timed run needs a chunk after its warm-up ones, or its "steady" rate would be the compile's.
     budgets = [("--legged-steps", legged_cfg, args.chunks, args.warmup_chunks)] if "policies" in args.parts else []
     budgets += [("--seed-updates", c, 4, 1) for c in seed_cfgs[:1]]
-    ant_steps = brax_budget(args.ant_steps, args.chunks,
-                            n_env * BRAX_SETTINGS["unroll_length"] * BRAX_SETTINGS["num_unrolls"])
-    ant_cfg = (PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, total_timesteps=ant_steps, eval_envs=128)
-               if "brax" in args.parts else None)
+    ant_cfg = None
+    if "brax" in args.parts:  # Brax's rounded-up budget, for both trainers
+      per_update = n_env * BRAX_SETTINGS["unroll_length"] * BRAX_SETTINGS["num_unrolls"]
+      ant_cfg = PPOConfig(**{**BRAX_SETTINGS, "num_envs": n_env}, eval_envs=128,
+                          total_timesteps=brax_budget(args.ant_steps, args.chunks, per_update))
     for flag, c, chunks, warmup in budgets:
       if num_chunks(c, chunks) <= warmup:
         raise ConfigError(f"{flag}: {c.num_updates} update(s) make {num_chunks(c, chunks)} chunk(s), none after the "
