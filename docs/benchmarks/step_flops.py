@@ -1,0 +1,72 @@
+"""Throwaway probe (not in the package): where a physics step of the creatures goes, by XLA's own
+count of the compiled `mjx.step`'s floating-point operations and bytes, against Brax's ant.
+
+XLA's cost analysis counts a while loop's body once, so the counts hold one Newton iteration and one
+line-search step; the creatures and the ant both run 1 Newton iteration (Brax's ant env sets it), so
+the comparison is fair up to the line search. Hardware-independent: it says what the GPU has to do,
+not how fast it does it (that is `python -m mjx_graphrl.benchmarks envs`).
+
+  python docs/benchmarks/step_flops.py [BATCH]
+"""
+
+import contextlib
+import io
+import re
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+
+with contextlib.redirect_stdout(io.StringIO()):
+  from mujoco import mjx
+
+import brax.envs
+
+from mjx_graphrl.envs import make_env
+
+
+def cost(m: mujoco.MjModel, batch: int) -> tuple[float, float]:
+  """(flops, bytes) per env of one vmapped `mjx.step` at `batch` envs."""
+  mx = mjx.put_model(m)
+  d = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), mjx.make_data(mx))
+  c = jax.jit(jax.vmap(lambda d: mjx.step(mx, d))).lower(d).compile().cost_analysis()
+  c = c[0] if isinstance(c, list) else c
+  return c["flops"] / batch, c.get("bytes accessed", 0.0) / batch
+
+
+def rows(m: mujoco.MjModel) -> int:
+  """Constraint rows MJX allocates: every limited joint and every possible contact, always."""
+  return mjx.make_data(mjx.put_model(m)).efc_J.shape[0]
+
+
+def variants(m0: mujoco.MjModel, xml: str | None):
+  yield "as registered", m0
+  m = m0.__copy__()
+  m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+  yield "no constraints (no contacts, no limits)", m
+  if xml is not None:  # the creature with its leg joints' ranges dropped
+    yield "no joint limits", mujoco.MjModel.from_xml_string(
+      re.sub(r'(<joint name="leg[^>]*?) range="[^"]*"', r'\1 limited="false"', xml))
+  m = m0.__copy__()
+  m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+  yield "elliptic friction cones", m
+
+
+def main(batch: int = 64) -> None:
+  ant = brax.envs.get_environment("ant", backend="mjx").sys.mj_model
+  ant_flops = None
+  print(f"jax {jax.__version__}, mujoco {mujoco.__version__}, {batch} envs; per env and physics step")
+  print("| model | variant | nv | constraint rows | MFLOP | x ant | MB accessed |")
+  print("|---|---|---|---|---|---|---|")
+  for name, m0, xml in [("ant", ant, None)] + [(n, make_env(n).mj_model, make_env(n).xml)
+                                                  for n in ("legged6", "legged10", "legged18")]:
+    for label, m in variants(m0, xml):
+      flops, nbytes = cost(m, batch)
+      ant_flops = ant_flops or flops
+      print(f"| {name} | {label} | {m.nv} | {rows(m)} | {flops / 1e6:.3f} | {flops / ant_flops:.2f} | "
+            f"{nbytes / 1e6:.3f} |", flush=True)
+
+
+if __name__ == "__main__":
+  main(*(int(a) for a in sys.argv[1:]))
