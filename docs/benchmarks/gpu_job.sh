@@ -14,7 +14,7 @@
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
-# (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SARGS (the study part),
+# (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SG/SARGS (the study part),
 # SCSET (more --set overrides of scale1), JENVS/JBS (the jac part's creatures, default legged18, and
 # batch size, default 4096), SEEDARGS (more flags of seeds, e.g. "--seed-envs 16 --seed-updates 200").
 # One compile cache serves every part.
@@ -68,7 +68,9 @@ run_part() {
         # x 5 seeds, 0.3-0.4 MiB for mlp or gcn), packed apart so that too many of them lose only those.
         mkdir -p /tmp/studies; for f in .whl/study_$STUDY.tgz .whl/study_${STUDY}_policy.tgz; do
           [ -f $f ] && tar xzf $f -C /tmp/studies; done
-        timeout -s INT ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
+        # SIGINT lets the study finish its current chunk and save; SG s later (default 30) it is killed,
+        # so that the packing below still runs inside the part's slot: give the part SS + SG + ~15 s.
+        timeout -s INT -k ${SG:-30} ${SS:-300} python3 -m mjx_graphrl.studies $STUDY --scale full --out /tmp/studies $SARGS
         tar czf $OUT/study_$STUDY.tgz --exclude=checkpoints --exclude=policy --exclude="*.replaced-*" -C /tmp/studies $STUDY
         (cd /tmp/studies && find $STUDY -type d -name policy -not -path "*.replaced-*" | tar czf $OUT/study_${STUDY}_policy.tgz -T -)
         ls -la $OUT/study_$STUDY*.tgz ;;
@@ -78,7 +80,7 @@ run_part() {
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC SEGBS EARGS STUDY SS SARGS SCSET JENVS JBS SEEDARGS  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS EARGS STUDY SS SG SARGS SCSET JENVS JBS SEEDARGS  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"
