@@ -2,9 +2,10 @@
 count of the compiled `mjx.step`'s floating-point operations and bytes, against Brax's ant.
 
 XLA's cost analysis counts a while loop's body once, so the counts hold one Newton iteration and one
-line-search step; the creatures and the ant both run 1 Newton iteration (Brax's ant env sets it), so
-the comparison is fair up to the line search. Hardware-independent: it says what the GPU has to do,
-not how fast it does it (that is `python -m mjx_graphrl.benchmarks envs`).
+line-search step; the creatures and the ant both run 1 Newton iteration, so the comparison is fair up
+to the line search. The ant gets the options Brax's ant env sets on its mjx model (Newton, 1 iteration,
+4 line-search steps, eulerdamp off), which its `mj_model` does not carry. Hardware-independent: it
+says what the GPU has to do, not how fast it does it (that is `python -m mjx_graphrl.benchmarks envs`).
 
   python docs/benchmarks/step_flops.py [BATCH]
 """
@@ -41,7 +42,7 @@ def rows(m: mujoco.MjModel) -> int:
 
 
 def variants(m0: mujoco.MjModel, xml: str | None):
-  yield "as registered", m0
+  yield ("as registered" if xml is not None else "as Brax runs it"), m0
   m = m0.__copy__()
   m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
   yield "no constraints (no contacts, no limits)", m
@@ -53,14 +54,23 @@ def variants(m0: mujoco.MjModel, xml: str | None):
   yield "elliptic friction cones", m
 
 
+def brax_ant() -> mujoco.MjModel:
+  m = brax.envs.get_environment("ant", backend="mjx").sys.mj_model.__copy__()
+  m.opt.solver, m.opt.iterations, m.opt.ls_iterations = mujoco.mjtSolver.mjSOL_NEWTON, 1, 4
+  m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+  return m
+
+
 def main(batch: int = 64) -> None:
-  ant = brax.envs.get_environment("ant", backend="mjx").sys.mj_model
+  models = [("ant", brax_ant(), None)]
+  for name in ("legged6", "legged10", "legged18"):
+    env = make_env(name)
+    models.append((name, env.mj_model, env.xml))
   ant_flops = None
   print(f"jax {jax.__version__}, mujoco {mujoco.__version__}, {batch} envs; per env and physics step")
   print("| model | variant | nv | constraint rows | MFLOP | x ant | MB accessed |")
   print("|---|---|---|---|---|---|---|")
-  for name, m0, xml in [("ant", ant, None)] + [(n, make_env(n).mj_model, make_env(n).xml)
-                                                  for n in ("legged6", "legged10", "legged18")]:
+  for name, m0, xml in models:
     for label, m in variants(m0, xml):
       flops, nbytes = cost(m, batch)
       ant_flops = ant_flops or flops
