@@ -15,7 +15,7 @@ import pytest
 from conftest import FAST_COMPILE, ROOT
 
 from mjx_graphrl.algos.ppo import PPOConfig
-from mjx_graphrl.algos.ppo_run import run_ppo
+from mjx_graphrl.algos.ppo_run import run_ppo, start_notes
 
 SWARM = {"num_robots": 4, "topology": "complete", "episode_length": 20, "dt": 0.05}
 SMALL = {"num_envs": 8, "unroll_length": 5, "num_unrolls": 2, "num_minibatches": 4, "update_epochs": 2,
@@ -117,6 +117,23 @@ def test_a_run_evaluates_num_evals_times_in_chunks_of_two_sizes_at_most(updates,
   sizes = np.diff([0, *bounds])
   assert len(bounds) == min(updates, evals) and bounds[-1] == updates and (sizes >= 1).all()
   assert sizes.max() - sizes.min() <= 1  # two compiled chunk lengths at most
+
+
+def test_the_notes_before_training_name_settings_as_the_command_that_started_the_run():
+  """train.py's notes spell Hydra overrides; a study's spell its own flags (a study run is not started
+  with algo.* overrides, so naming them would send the user to options the study has not got)."""
+  config = PPOConfig(total_timesteps=3_000_000, num_envs=1024, num_seeds=5, num_evals=100)  # 36 updates
+  train = start_notes(config, "legged6", resumed=False, backend="cpu")
+  study = start_notes(config, "legged6", resumed=False, backend="cpu", cli="study")
+  assert len(train) == len(study) == 3
+  assert "algo.num_evals=100" in train[0] and "algo.total_timesteps=3,000,000 is 36 whole updates" in train[1]
+  assert "a CPU-sized try: algo.num_envs=16" in train[2] and "14,745,600 env steps" in train[2]
+  assert "--ppo-set num_evals=100" in study[0] and "--timesteps 3,000,000 is 36 whole updates" in study[1]
+  assert study[2].endswith("a CPU-sized try: --scale small") and not any("algo." in n for n in study)
+  # resumed runs do not repeat the rounding; GPUs and the swarm need no CPU warning
+  assert not any("whole updates" in n for n in start_notes(config, "legged6", resumed=True, backend="cpu"))
+  assert not any("hours" in n for n in start_notes(config, "legged6", resumed=False, backend="gpu"))
+  assert not any("hours" in n for n in start_notes(config, "consensus", resumed=False, backend="cpu"))
 
 
 def test_resuming_a_finished_run_says_there_is_nothing_to_train(tmp_path, capsys):

@@ -71,14 +71,43 @@ def _runs_mujoco(env) -> bool:
   return hasattr(env, "mj_model") or isinstance(env, BraxEnv)
 
 
+# How a run's settings are spelled where it was started: train.py's Hydra overrides, or the studies' flags.
+SPELLINGS = {
+  "train": {"total_timesteps": "algo.total_timesteps={:,}", "num_evals": "algo.num_evals={}",
+            "cpu_try": "algo.num_envs=16 algo.num_minibatches=4 algo.total_timesteps=2560"},
+  "study": {"total_timesteps": "--timesteps {:,}", "num_evals": "--ppo-set num_evals={}",
+            "cpu_try": "--scale small"},
+}
+
+
+def start_notes(config: PPOConfig, env_name: str, resumed: bool, backend: str, cli: str = "train") -> list[str]:
+  """The notes a run prints before training: its step budget rounded to whole updates, more evaluations
+  asked for than updates, a long MJX run on a CPU; settings named as `cli` ("train" or "study") spells them."""
+  say, notes = SPELLINGS[cli], []
+  total = config.num_updates * config.steps_per_update
+  if config.num_evals > config.num_updates:
+    notes.append(f"note: {say['num_evals'].format(config.num_evals)} is more than the run's {config.num_updates} "
+                 "updates: evaluating after each update")
+  if total != config.total_timesteps and not resumed:
+    notes.append(f"note: {say['total_timesteps'].format(config.total_timesteps)} is {config.num_updates} whole "
+                 f"updates of {config.steps_per_update:,} env steps (num_envs x unroll_length x num_unrolls): "
+                 f"{total:,}")
+  if backend == "cpu" and env_name != "consensus" and total * config.num_seeds >= 1_000_000:
+    notes.append(f"note: {total * config.num_seeds:,} env steps of MJX on a CPU will take hours (MJX alone steps "
+                 "legged18 at ~2.4K env-steps/s on a 2-core CPU, docs/benchmarks.md); a CPU-sized try: "
+                 f"{say['cpu_try']}")
+  return notes
+
+
 def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name: str, policy_overrides: dict,
-            config: PPOConfig, resume: str | None = None, tensorboard: bool = True) -> dict:
+            config: PPOConfig, resume: str | None = None, tensorboard: bool = True, cli: str = "train") -> dict:
   """Train with PPO; writes metrics.csv, returns.png (its learning curve), tb/, checkpoints/<update>/
   (the whole training state, two kept), policy/<update>/ (params and observation statistics alone, the
   newest kept: what rendering and zero-shot transfer read) and returns the last metrics.
 
   Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
   resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
+  cli: "train" or "study", how the notes printed before training name the run's settings.
   """
   run_dir = Path(run_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
@@ -118,17 +147,10 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   eval_keys = multihost.to_global(seed_keys(seed + 10_000, config.num_seeds))
   if resume and main:
     print(f"resumed from {path} (update {done_updates})", flush=True)
-  if config.num_evals > config.num_updates and main:
-    print(f"note: algo.num_evals={config.num_evals} is more than the run's {config.num_updates} updates: "
-          "evaluating after each update", flush=True)
   total = config.num_updates * steps_per_update
-  if total != config.total_timesteps and main and not resume:
-    print(f"note: algo.total_timesteps={config.total_timesteps:,} is {config.num_updates} whole updates of "
-          f"{steps_per_update:,} env steps (num_envs x unroll_length x num_unrolls): {total:,}", flush=True)
-  if jax.default_backend() == "cpu" and env_name != "consensus" and total * config.num_seeds >= 1_000_000 and main:
-    print(f"note: {total * config.num_seeds:,} env steps of MJX on a CPU will take hours (MJX alone steps legged18 "
-          "at ~2.4K env-steps/s on a 2-core CPU, docs/benchmarks.md); a CPU-sized try: algo.num_envs=16 "
-          "algo.num_minibatches=4 algo.total_timesteps=2560", flush=True)
+  if main:
+    for note in start_notes(config, env_name, resume is not None, jax.default_backend(), cli):
+      print(note, flush=True)
   bounds = [b for b in _eval_boundaries(config.num_updates, config.num_evals) if b > done_updates]
   bar = tqdm(total=total, initial=done_updates * steps_per_update,
              unit="step", unit_scale=True, desc=f"ppo {label} {policy_name}", disable=not main)
