@@ -81,8 +81,9 @@ SPELLINGS = {
 
 
 def start_notes(config: PPOConfig, env_name: str, resumed: bool, backend: str, cli: str = "train") -> list[str]:
-  """The notes a run prints before training: its step budget rounded to whole updates, more evaluations
-  asked for than updates, a long MJX run on a CPU; settings named as `cli` ("train" or "study") spells them."""
+  """The notes a run prints before training: more evaluations asked for than updates, its step budget
+  rounded to whole updates, a long MJX run on a CPU. Each setting is spelled as the command `cli` takes
+  it ("train": train.py's Hydra overrides, "study": the studies' flags)."""
   say, notes = SPELLINGS[cli], []
   total = config.num_updates * config.steps_per_update
   if config.num_evals > config.num_updates:
