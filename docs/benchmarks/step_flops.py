@@ -4,8 +4,9 @@ count of the compiled `mjx.step`'s floating-point operations and bytes, against 
 XLA's cost analysis counts a while loop's body once, so the counts hold one Newton iteration and one
 line-search step; the creatures and the ant both run 1 Newton iteration, so the comparison is fair up
 to the line search. The ant gets the options Brax's ant env sets on its mjx model (Newton, 1 iteration,
-4 line-search steps, eulerdamp off), which its `mj_model` does not carry. Hardware-independent: it
-says what the GPU has to do, not how fast it does it (that is `python -m mjx_graphrl.benchmarks envs`).
+4 line-search steps, eulerdamp off), which its `mj_model` does not carry. It says what the GPU has
+to do, not how fast it does it (that is `python -m mjx_graphrl.benchmarks envs`): the operations hardly
+depend on the backend, the bytes follow the compiler's fusions and so only roughly.
 
   python docs/benchmarks/step_flops.py [BATCH]
 """
