@@ -1,6 +1,7 @@
 """train.py as a user runs it: a tiny default run end to end, and one-line errors for bad input."""
 
 import csv
+import os
 import re
 import subprocess
 import sys
@@ -13,14 +14,16 @@ TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8
         "algo.eval_topologies=[complete,weak]", "algo.eval_envs=2", "algo.eval_steps=20"]
 
 
-def train(*args, timeout=300, cwd=ROOT):
+def train(*args, timeout=300, cwd=ROOT, env=None):
   return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
-                        timeout=timeout, cwd=cwd, check=False)
+                        timeout=timeout, cwd=cwd, check=False, env=env)
 
 
 def test_default_run_writes_the_run_directory(tmp_path):
   cache = tmp_path / "xla-cache"
-  result = train(*TINY, f"compile_cache={cache}", cwd=tmp_path)  # no run_dir: the dated default under ./runs
+  # jax caches only compiles of >= 1 s by default, and this tiny run's may all be quicker on an idle machine
+  env = {**os.environ, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+  result = train(*TINY, f"compile_cache={cache}", cwd=tmp_path, env=env)  # no run_dir: the dated default under ./runs
   assert result.returncode == 0, result.stderr[-3000:]
   (run_dir,) = (tmp_path / "runs").iterdir()
   assert re.fullmatch(r"consensus-consensus-dagger-\d{8}-\d{6}", run_dir.name), run_dir.name  # mode, not "imitation"
