@@ -43,12 +43,12 @@ def test_default_run_writes_the_run_directory(tmp_path):
 
 def test_compile_cache_null_is_off_also_under_the_environment_variable(tmp_path):
   """jax reads $JAX_COMPILATION_CACHE_DIR at import: compile_cache=null must still turn the cache off."""
-  import os
-
   cache = tmp_path / "env-cache"
+  env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache),
+         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}  # else a run of quick compiles writes none anyway
   result = subprocess.run([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / 'run'}",
                            "compile_cache=null"], capture_output=True, text=True, timeout=300, cwd=ROOT,
-                          check=False, env={**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache)})
+                          check=False, env=env)
   assert result.returncode == 0, result.stderr[-3000:]
   assert not cache.exists() or not any(cache.iterdir())
 
