@@ -14,6 +14,10 @@ TINY = ["algo.num_iterations=4", "algo.iterations_per_chunk=2", "algo.num_envs=8
         "algo.eval_topologies=[complete,weak]", "algo.eval_envs=2", "algo.eval_steps=20"]
 
 
+# jax caches only compiles of >= 1 s by default, and this tiny run's may all be quicker on an idle machine
+CACHE_EVERY_COMPILE = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
 def train(*args, timeout=300, cwd=ROOT, env=None):
   return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True,
                         timeout=timeout, cwd=cwd, check=False, env=env)
@@ -21,8 +25,7 @@ def train(*args, timeout=300, cwd=ROOT, env=None):
 
 def test_default_run_writes_the_run_directory(tmp_path):
   cache = tmp_path / "xla-cache"
-  # jax caches only compiles of >= 1 s by default, and this tiny run's may all be quicker on an idle machine
-  env = {**os.environ, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+  env = {**os.environ, **CACHE_EVERY_COMPILE}
   result = train(*TINY, f"compile_cache={cache}", cwd=tmp_path, env=env)  # no run_dir: the dated default under ./runs
   assert result.returncode == 0, result.stderr[-3000:]
   (run_dir,) = (tmp_path / "runs").iterdir()
@@ -44,11 +47,8 @@ def test_default_run_writes_the_run_directory(tmp_path):
 def test_compile_cache_null_is_off_also_under_the_environment_variable(tmp_path):
   """jax reads $JAX_COMPILATION_CACHE_DIR at import: compile_cache=null must still turn the cache off."""
   cache = tmp_path / "env-cache"
-  env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache),
-         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}  # else a run of quick compiles writes none anyway
-  result = subprocess.run([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / 'run'}",
-                           "compile_cache=null"], capture_output=True, text=True, timeout=300, cwd=ROOT,
-                          check=False, env=env)
+  env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache), **CACHE_EVERY_COMPILE}  # so a cache left on shows
+  result = train(*TINY, f"run_dir={tmp_path / 'run'}", "compile_cache=null", env=env)
   assert result.returncode == 0, result.stderr[-3000:]
   assert not cache.exists() or not any(cache.iterdir())
 
