@@ -28,18 +28,15 @@ import brax.envs
 from mjx_graphrl.envs import make_env
 
 
-def cost(m: mujoco.MjModel, batch: int) -> tuple[float, float]:
-  """(flops, bytes) per env of one vmapped `mjx.step` at `batch` envs."""
+def cost(m: mujoco.MjModel, batch: int) -> tuple[float, float, int]:
+  """(flops, bytes) per env of one vmapped `mjx.step` at `batch` envs, and the constraint rows MJX
+  allocates (every limited joint and every possible contact, always)."""
   mx = mjx.put_model(m)
-  d = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), mjx.make_data(mx))
+  d0 = mjx.make_data(mx)
+  d = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), d0)
   c = jax.jit(jax.vmap(lambda d: mjx.step(mx, d))).lower(d).compile().cost_analysis()
   c = c[0] if isinstance(c, list) else c
-  return c["flops"] / batch, c.get("bytes accessed", 0.0) / batch
-
-
-def rows(m: mujoco.MjModel) -> int:
-  """Constraint rows MJX allocates: every limited joint and every possible contact, always."""
-  return mjx.make_data(mjx.put_model(m)).efc_J.shape[0]
+  return c["flops"] / batch, c.get("bytes accessed", 0.0) / batch, d0.efc_J.shape[0]
 
 
 def variants(m0: mujoco.MjModel, xml: str | None):
@@ -73,9 +70,9 @@ def main(batch: int = 64) -> None:
   print("|---|---|---|---|---|---|---|")
   for name, m0, xml in models:
     for label, m in variants(m0, xml):
-      flops, nbytes = cost(m, batch)
+      flops, nbytes, rows = cost(m, batch)
       ant_flops = ant_flops or flops
-      print(f"| {name} | {label} | {m.nv} | {rows(m)} | {flops / 1e6:.3f} | {flops / ant_flops:.2f} | "
+      print(f"| {name} | {label} | {m.nv} | {rows} | {flops / 1e6:.3f} | {flops / ant_flops:.2f} | "
             f"{nbytes / 1e6:.3f} |", flush=True)
 
 
