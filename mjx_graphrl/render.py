@@ -473,10 +473,10 @@ def main(argv: list[str] | None = None) -> int:
   defaults = RenderConfig()
   parser.add_argument("--steps", type=int, default=defaults.steps,
                       help=f"env steps to roll out (default {defaults.steps})")
-  parser.add_argument("--fps", type=int, default=defaults.fps)
+  parser.add_argument("--fps", type=int, default=defaults.fps, help="frames per second (default: %(default)s)")
   parser.add_argument("--every", type=int, default=defaults.every, help="env steps per frame (0 = real time)")
-  parser.add_argument("--width", type=int, default=defaults.width)
-  parser.add_argument("--height", type=int, default=defaults.height)
+  parser.add_argument("--width", type=int, default=defaults.width, help="pixels (default: %(default)s)")
+  parser.add_argument("--height", type=int, default=defaults.height, help="pixels (default: %(default)s)")
   parser.add_argument("--seed", type=int, default=defaults.seed, help="key of the episode's reset")
   parser.add_argument("--env-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="override env options, e.g. num_robots=20 topology=disk")

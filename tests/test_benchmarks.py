@@ -316,7 +316,7 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   ("envs", ["--batch-sizes", "-2"], "--batch-sizes takes whole numbers of envs >= 1, got -2"),
   ("envs", ["--envs", ","], "error: --envs names nothing"),  # once measured nothing and exited 0
   ("envs", ["--batch-sizes", ",", ","], "error: --batch-sizes names nothing"),
-  ("policies", ["--legs", "5"], "error: centipede: need an even num_legs >= 2"),
+  ("policies", ["--legs", "5"], "error: centipede: need an even num_legs >= 4"),
   ("policies", ["--env", "consensus"], "error: policies: --env consensus has no static creature graph"),
   ("policies", ["--env", "legged6", "--legs", "30"], "--env takes its graph and F from the env"),
   ("policies", ["--policies", "gcn", "recgcn", "--k", "0", "--batch-sizes", "2"], "error: recgcn policy: k"),

@@ -188,13 +188,13 @@ def test_one_param_set_runs_on_6_10_18_legs(name):
 
 
 def test_reset_hidden_resets_only_done_envs():
-  policy = make_policy("recgcn", centipede(2), hidden_size=4)
+  policy = make_policy("recgcn", centipede(4), hidden_size=4)
   hidden = jnp.ones((3, *policy.initial_hidden().shape))
   out = reset_hidden(policy, hidden, jnp.array([1.0, 0.0, 1.0]))
   np.testing.assert_array_equal(out[0], 0.0)
   np.testing.assert_array_equal(out[1], 1.0)
   np.testing.assert_array_equal(out[2], 0.0)
-  stateless = make_policy("gcn", centipede(2))
+  stateless = make_policy("gcn", centipede(4))
   assert reset_hidden(stateless, (), jnp.array([1.0, 0.0])) == ()
 
 
@@ -237,7 +237,7 @@ def test_config_file_builds_the_policy(name, swarm):
 ])
 def test_bad_config_is_a_config_error(name, overrides, match):
   with pytest.raises(ConfigError, match=match):
-    make_policy(name, centipede(2), **overrides)
+    make_policy(name, centipede(4), **overrides)
 
 
 @pytest.mark.parametrize("name,extra", [("gcn", {}), ("recgcn", {}), ("recgcn", {"encoder_size": 5})])
@@ -344,11 +344,11 @@ def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_c
   from mjx_graphrl.policies import base
 
   with pytest.raises(ConfigError, match="unknown policy precision 'fp8'; valid choices: float32"):
-    make_policy("gcn", centipede(2), precision="fp8")
+    make_policy("gcn", centipede(4), precision="fp8")
   if jax.default_backend() != "cpu":
     pytest.skip("the float32 fallback is for CPUs")
   monkeypatch.setattr(base, "_WARNED", set())  # whatever other tests of this process warned about
-  env = centipede(2)
+  env = centipede(4)
   with pytest.warns(UserWarning, match="applies on GPUs only"):
     policy = make_policy("gcn", env, precision="bf16_3x")
   assert policy.precision == "float32"

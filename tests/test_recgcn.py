@@ -245,7 +245,7 @@ def test_hidden_state_carries_and_resets_on_done():
 ])
 def test_bad_recgcn_config_is_a_config_error(overrides, match):
   with pytest.raises(ConfigError, match=match):
-    make_policy("recgcn", centipede(2), **overrides)
+    make_policy("recgcn", centipede(4), **overrides)
 
 
 def test_gconv_gru_step_matches_apply_without_jit():

@@ -105,7 +105,9 @@ class PPOConfig:
       check(getattr(self, name) > 0, f"ppo: {name} must be > 0, got {getattr(self, name)}")
     for name in ("vf_coef", "ent_coef", "target_kl"):
       check(getattr(self, name) >= 0, f"ppo: {name} must be >= 0, got {getattr(self, name)}")
-    check(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1, "ppo: need 0 < gamma <= 1 and 0 <= gae_lambda <= 1")
+    check(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1,
+          f"ppo: need 0 < gamma <= 1 and 0 <= gae_lambda <= 1, got gamma={self.gamma}, "
+          f"gae_lambda={self.gae_lambda}")
     sequences = self.num_envs * self.num_unrolls
     check(sequences % self.num_minibatches == 0,
           f"ppo: num_envs * num_unrolls = {sequences} sequences do not split into num_minibatches = "

@@ -28,9 +28,9 @@ def main(argv: list[str]) -> int:
   parser = ArgumentParser(prog="python -m mjx_graphrl.benchmarks consensus", description=__doc__)
   parser.add_argument("--sizes", type=positive_int, nargs="+", default=[6, 100], help="swarm sizes N")
   parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[1024, 16384, 131072], help="envs B")
-  parser.add_argument("--topologies", nargs="+", default=["complete", "disk"])
-  parser.add_argument("--steps-per-call", type=positive_int, default=100)
-  parser.add_argument("--timed-calls", type=positive_int, default=20)
+  parser.add_argument("--topologies", nargs="+", default=["complete", "disk"], help="default: complete disk")
+  parser.add_argument("--steps-per-call", type=positive_int, default=100, help="default: %(default)s")
+  parser.add_argument("--timed-calls", type=positive_int, default=20, help="default: %(default)s")
   parser.add_argument("--out", type=writable_file, default=None, help="append JSON lines here")
   args = parser.parse_args(argv)
   # Every env first: a bad size or topology fails (one line) before anything is timed.

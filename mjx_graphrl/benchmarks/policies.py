@@ -44,8 +44,8 @@ def centipede(num_legs: int, joints_per_leg: int = 2) -> GraphEnv:
 
   Nodes: torso 0..T-1, then leg l of torso t, joint j at T + (2t + l) * joints_per_leg + j.
   """
-  if num_legs < 2 or num_legs % 2 or joints_per_leg < 1:
-    raise ConfigError(f"centipede: need an even num_legs >= 2 and joints_per_leg >= 1, got {num_legs}, "
+  if num_legs < 4 or num_legs % 2 or joints_per_leg < 1:  # the creatures' own rule (envs/creatures.py)
+    raise ConfigError(f"centipede: need an even num_legs >= 4 and joints_per_leg >= 1, got {num_legs}, "
                       f"{joints_per_leg}")
   torso = num_legs // 2
   edges = [(t, t + 1) for t in range(torso - 1)]

@@ -190,8 +190,10 @@ def main(argv: list[str]) -> int:
                       choices=["brax", "policies", "seeds", "breakdown"])
   parser.add_argument("--ant-steps", type=positive_int, default=30_000_000,
                       help="part brax: env steps of each trainer, rounded up as Brax does (see above)")
-  parser.add_argument("--legged-steps", type=positive_int, default=10_000_000)
-  parser.add_argument("--num-envs", type=positive_int, default=4096)
+  parser.add_argument("--legged-steps", type=positive_int, default=10_000_000,
+                      help="env steps of each legged18 run of the policies part (default: %(default)s)")
+  parser.add_argument("--num-envs", type=positive_int, default=4096,
+                      help="envs of parts brax, policies and breakdown (default: %(default)s)")
   parser.add_argument("--chunks", type=positive_int, default=10, help="jitted chunks of each training run")
   parser.add_argument("--warmup-chunks", type=int, default=2, help="chunks left out of the steady rate (< --chunks)")
   parser.add_argument("--policies", nargs="+", default=["mlp", "recgcn", "gcn"], choices=["mlp", "recgcn", "gcn"],
@@ -202,7 +204,7 @@ def main(argv: list[str]) -> int:
                       help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="legged18 PPO settings (parts policies and breakdown), e.g. num_minibatches=8")
-  parser.add_argument("--seed-counts", type=positive_int, nargs="+", default=[1, 16])
+  parser.add_argument("--seed-counts", type=positive_int, nargs="+", default=[1, 16], help="default: 1 16")
   parser.add_argument("--seed-envs", type=positive_int, default=512, help="envs per seed in the seeds part")
   parser.add_argument("--seed-updates", type=positive_int, default=20,
                       help="PPO updates per run in the seeds part (in 4 jitted chunks, the first one warm-up)")

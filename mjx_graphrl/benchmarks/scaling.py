@@ -155,9 +155,9 @@ def gpu_names() -> list[str]:
 def main(argv: list[str]) -> int:
   p = ArgumentParser(prog="python -m mjx_graphrl.benchmarks scaling", description=__doc__)
   p.add_argument("--devices", type=int, nargs="+", default=[1, 2], help="device counts to run, e.g. 1 2 4 8")
-  p.add_argument("--env", default="legged18")
-  p.add_argument("--policy", default="recgcn")
-  p.add_argument("--envs-per-device", type=positive_int, default=4096)
+  p.add_argument("--env", default="legged18", help="default: %(default)s")
+  p.add_argument("--policy", default="recgcn", help="default: %(default)s")
+  p.add_argument("--envs-per-device", type=positive_int, default=4096, help="default: %(default)s")
   p.add_argument("--timesteps", type=positive_int, default=10_000_000, help="env steps of every run")
   p.add_argument("--evals", type=positive_int, default=8, help="evaluations of the 1-device run (d devices: evals / d)")
   p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", help="more train.py overrides")

@@ -33,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="override the scale's PPO settings, e.g. num_envs=128 eval_envs=16 num_evals=10")
   parser.add_argument("--experiments", default=None,
-                      help="locomotion only: comma-separated figures to run (fig5_1,fig5_3,fig5_4,fig5_5,fig5_6)")
+                      help="locomotion only: comma-separated figures to run (fig5_1,fig5_3,fig5_4,fig5_5,fig5_6; "
+                           "default: all five at --scale full, fig5_3 alone at --scale small)")
   parser.add_argument("--policies", default=None,
                       help="transfer only: comma-separated graph policies to compare (gcn,recgcn)")
   parser.add_argument("--transfers", default=None,
