@@ -252,6 +252,7 @@ def test_target_kl_stops_the_epochs_early():
   ({"total_timesteps": 10}, "less than one update"),
   ({"total_timesteps": -5}, "total_timesteps must be an integer >= 1"),
   ({"distribution": "beta"}, "unknown distribution 'beta'"),
+  ({"gamma": 1.5}, "got gamma=1.5, gae_lambda=0.95"),
 ])
 def test_bad_ppo_values(overrides, fragment):
   with pytest.raises(ConfigError, match=fragment):
