@@ -66,6 +66,11 @@ def test_claim_verdict():
   wide = np.array([0.0, 6.0, 12.0])  # mean 6, interval wider than the gap to b's mean 2
   assert claim_verdict(wide, b) == "not significant (intervals overlap)"
   assert claim_verdict(b, wide) == "not supported (means in the other order; intervals overlap)"
+  # "winner >= loser": a tie either way is consistent with it; only the significant reverse refutes it
+  assert claim_verdict(a, b, at_least=True) == "holds"
+  assert claim_verdict(wide, b, at_least=True) == "consistent (a tie: intervals overlap, means in the claimed order)"
+  assert claim_verdict(b, wide, at_least=True) == "consistent (a tie: intervals overlap, means in the other order)"
+  assert claim_verdict(b, a, at_least=True) == "does not hold (the reverse is significant)"
   assert claim_verdict(np.array([np.nan, np.nan]), b) == "no finite returns"
   # one non-finite seed is left out, as in the table's mean and interval (it once made the verdict
   # "no finite returns" beside a finite mean)

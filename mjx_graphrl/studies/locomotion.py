@@ -6,10 +6,12 @@ deterministic evaluations give return curves (mean over seeds, 95% Student-t ban
 with its interval. The table then says, for each of the seed's claims, whether it holds here: a claim
 "A beats B" holds where A's final mean is higher and the two intervals do not overlap, is "not
 significant" where the means order as claimed but the intervals overlap, is "not supported" where they
-order the other way but overlap (a tie, which does not refute an "A >= B" claim), and does not hold
-only where the reverse order is significant. Non-overlap of two 95% intervals is stricter than a 5%
-two-sample test, so "not significant" is the usual verdict at a few seeds. Episode lengths and the
-return above the healthy bonus tell a creature that walks from one that only stands.
+order the other way but overlap, and does not hold only where the reverse order is significant. A claim
+"A >= B" (A does as well as B) is only refuted by the reverse order being significant; where the
+intervals overlap it is "consistent" (a tie), whichever way the means order. Non-overlap of two 95%
+intervals is stricter than a 5% two-sample test, so "not significant" is the usual verdict for "beats"
+at a few seeds. Episode lengths and the return above the healthy bonus tell a creature that walks from
+one that only stands.
 """
 
 from __future__ import annotations
@@ -32,15 +34,16 @@ EXPERIMENTS = {
   "fig5_5": ("FNN vs RecGCN, legged18 (Fig. 5.5)", "legged18", ("mlp", "recgcn")),
   "fig5_6": ("FNN vs RecGCN, legged6_multijoint (Fig. 5.6)", "legged6_multijoint", ("mlp", "recgcn")),
 }
-# The seed's claims: (experiment, winner, loser, what the seed says).
+# The seed's claims: (experiment, winner, loser, at_least, what the seed says); at_least: the claim is
+# "winner >= loser" (does as well), not "winner beats loser".
 CLAIMS = (
-  ("fig5_1", "recgcn", "gcn", "RecGCN beats GCN at 6 legs"),
-  ("fig5_3", "mlp", "recgcn", "the FNN beats RecGCN at 6 legs"),
-  ("fig5_4", "mlp", "recgcn", "the FNN beats RecGCN at 10 legs"),
-  ("fig5_5", "recgcn", "mlp", "at 18 legs the FNN declines while RecGCN holds (RecGCN >= FNN)"),
+  ("fig5_1", "recgcn", "gcn", False, "RecGCN beats GCN at 6 legs"),
+  ("fig5_3", "mlp", "recgcn", False, "the FNN beats RecGCN at 6 legs"),
+  ("fig5_4", "mlp", "recgcn", False, "the FNN beats RecGCN at 10 legs"),
+  ("fig5_5", "recgcn", "mlp", True, "at 18 legs the FNN declines while RecGCN holds (RecGCN >= FNN)"),
   # Its discussion (chapter VI): "the FNN has effectively leveraged the capabilities of RecGCN", read as
   # "matched or beat it".
-  ("fig5_6", "mlp", "recgcn", "on the multi-joint creature the FNN does as well as RecGCN (FNN >= RecGCN)"),
+  ("fig5_6", "mlp", "recgcn", True, "on the multi-joint creature the FNN does as well as RecGCN (FNN >= RecGCN)"),
 )
 
 
@@ -87,17 +90,23 @@ def _separated(above: np.ndarray, below: np.ndarray) -> bool:
   return bool(np.isfinite(low) and np.isfinite(high) and low > high)
 
 
-def claim_verdict(winner: np.ndarray, loser: np.ndarray) -> str:
-  """Whether "winner beats loser" holds on final returns per seed [S] each (see the module docstring).
-  Non-finite seeds are left out, as in the table's means and intervals (mean_ci)."""
+def claim_verdict(winner: np.ndarray, loser: np.ndarray, at_least: bool = False) -> str:
+  """Whether "winner beats loser" (at_least: "winner >= loser") holds on final returns per seed [S] each
+  (see the module docstring). Non-finite seeds are left out, as in the table's means and intervals
+  (mean_ci)."""
   wm, lm = float(common.mean_ci(winner)[0]), float(common.mean_ci(loser)[0])
   if not (np.isfinite(wm) and np.isfinite(lm)):
     return "no finite returns"
-  if wm > lm:
-    return "holds" if _separated(winner, loser) else "not significant (intervals overlap)"
+  if wm > lm and _separated(winner, loser):
+    return "holds"
   if _separated(loser, winner):
     return "does not hold (the reverse is significant)"
-  return "not supported (means in the other order; intervals overlap)"
+  order = "means in the claimed order" if wm >= lm else "means in the other order"
+  if at_least:  # a tie is what the claim allows
+    return f"consistent (a tie: intervals overlap, {order})"
+  if wm > lm:
+    return "not significant (intervals overlap)"
+  return f"not supported ({order}; intervals overlap)"
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
@@ -147,12 +156,12 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     common.save(f, out / f"{key}.png")
 
   claim_rows = []
-  for key, winner, loser, text in CLAIMS:
+  for key, winner, loser, at_least, text in CLAIMS:
     if key not in s.experiments:
       verdict = "experiment not run"
     else:
       env = EXPERIMENTS[key][1]
-      verdict = claim_verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1])
+      verdict = claim_verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1], at_least)
     results["claims"].append({"experiment": key, "claim": text, "verdict": verdict})
     claim_rows.append([key, text, verdict])
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
