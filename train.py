@@ -217,8 +217,9 @@ def interrupted_line(run_dir: Path, algo_name: str) -> str:
 
 
 # Settings a resumed run may change: where it runs and how far (a longer algo.total_timesteps extends
-# a finished or stopped run), not what it trains.
-RESUME_FREE = ("resume", "run_dir", "compile_cache", "distributed", "algo.total_timesteps", "algo.num_evals")
+# a finished or stopped run), and how, not what, it trains (the replay switches, ppo.REPLAY_SWITCHES).
+RESUME_FREE = ("resume", "run_dir", "compile_cache", "distributed", "algo.total_timesteps", "algo.num_evals",
+               "algo.remat", "algo.unroll_bptt")
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

@@ -162,12 +162,19 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   assert result.stderr.startswith(f"error: resume: {run} was trained with other settings (policy.name: 'mlp' "
                                   "there, 'recgcn' here)"), result.stderr
   assert (run / "config.yaml").read_text() == job.stdout
-  # The same settings pass this check (algo.total_timesteps may grow, and a run saved before an option
-  # existed lacks its key); the missing checkpoint is next.
-  assert "  jacobian: auto\n" in job.stdout
+  # The same settings pass this check (algo.total_timesteps may grow, a replay switch may change, and a
+  # run saved before an option existed lacks its key); the missing checkpoint is next.
+  assert "  jacobian: auto\n" in job.stdout and "  unroll_bptt: true\n" in job.stdout
   (run / "config.yaml").write_text(job.stdout.replace("  jacobian: auto\n", ""))
-  result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", f"resume={run}", timeout=120)
+  result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", "algo.unroll_bptt=false",
+                 f"resume={run}", timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
+
+
+def test_the_replay_switches_are_free_to_change_on_resume():
+  """train.py names them itself (it imports no jax before its checks): they must stay ppo.REPLAY_SWITCHES."""
+  from mjx_graphrl.algos.ppo import REPLAY_SWITCHES
+  assert {f"algo.{k}" for k in REPLAY_SWITCHES} <= set(load_train_py().RESUME_FREE)
 
 
 def test_resuming_an_annealed_run_with_another_length_says_the_rate_changes(tmp_path, capsys):

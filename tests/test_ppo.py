@@ -170,17 +170,18 @@ def test_stateless_loss_in_one_apply_equals_the_step_by_step_replay(name):
 
 def test_remat_and_unrolled_bptt_give_the_same_recurrent_gradients():
   env = CueProbe(length=4, memory=True)
-  state, m, _ = train_probe(env, "recgcn", updates=2)
+  looped = {"remat": False, "unroll_bptt": False}  # the plain rolled scan that stores its activations
+  state, m, _ = train_probe(env, "recgcn", updates=2, **looped)
   init = probe_fns(env, "recgcn", updates=2).init(jax.random.PRNGKey(0))  # train_probe's seed-0 start
   leaves = lambda s: [np.asarray(x) for x in jax.tree_util.tree_leaves(s.params)]  # noqa: E731
   # the updates moved the params, so equal params below mean equal gradients, not two no-ops
   assert any(not np.allclose(a, a0) for a, a0 in zip(leaves(state), leaves(init)))
-  for option in ("remat", "unroll_bptt"):
-    state_on, m_on, _ = train_probe(env, "recgcn", updates=2, **{option: True})
+  for option in ({"remat": True}, {"unroll_bptt": True}, {"remat": True, "unroll_bptt": True}):
+    state_on, m_on, _ = train_probe(env, "recgcn", updates=2, **{**looped, **option})
     for k in ("loss", "approx_kl", "entropy"):
-      np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_on[k]), rtol=1e-5, atol=1e-6, err_msg=option)
+      np.testing.assert_allclose(np.asarray(m[k]), np.asarray(m_on[k]), rtol=1e-5, atol=1e-6, err_msg=str(option))
     for a, b in zip(leaves(state), leaves(state_on)):
-      np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=option)
+      np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=str(option))
 
 
 def test_non_finite_updates_are_skipped():

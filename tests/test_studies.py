@@ -414,6 +414,10 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
   train(tmp_path / "full")
   assert f"reusing {full} (complete)" in capsys.readouterr().out
+  saved["algo"]["unroll_bptt"] = not algo.unroll_bptt  # a replay switch changes how, not what: reused
+  (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
+  train(tmp_path / "full")
+  assert f"reusing {full} (complete)" in capsys.readouterr().out
   saved["algo"]["num_minibatches"] = 2  # another value of a field the run has: other settings
   (full / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
   train(tmp_path / "full")

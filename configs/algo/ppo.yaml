@@ -25,6 +25,7 @@ num_seeds: 1
 num_evals: 10
 eval_envs: 128
 # Recurrent policies: recompute each BPTT step in the backward pass instead of storing its activations;
-# unroll the replay's steps in the compiled program instead of looping (no loop-carried stored activations).
+# unroll the replay's steps in the compiled program instead of looping (no loop-carried stored activations;
+# 1.45x faster recgcn updates on an H200, docs/benchmarks.md). Neither changes the gradients.
 remat: false
-unroll_bptt: false
+unroll_bptt: true

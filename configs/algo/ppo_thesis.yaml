@@ -28,6 +28,6 @@ algo:
   num_evals: 20
   eval_envs: 16
   remat: false
-  unroll_bptt: false
+  unroll_bptt: false  # its 16-step replays, unrolled, are not measured (algo=ppo's 5-step ones are)
 env:
   episode_length: 200

@@ -24,7 +24,8 @@ from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
 
-SETTINGS = ({}, {"remat": True}, {"unroll_bptt": True}, {"remat": True, "unroll_bptt": True})
+# both switches named in each setting: their defaults moved (unroll_bptt on since session 34)
+SETTINGS = tuple({"remat": r, "unroll_bptt": u} for u in (False, True) for r in (False, True))
 
 parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
 parser.add_argument("num_envs", type=int, nargs="?", default=256)
@@ -62,7 +63,7 @@ for _ in range(args.rounds):
     t = time.perf_counter()
     run["state"] = jax.block_until_ready(run["exe"](run["state"]))
     run["times"].append(time.perf_counter() - t)
-lines = [json.dumps({"remat": False, "unroll_bptt": False, **run["over"], "num_envs": args.num_envs,
+lines = [json.dumps({**run["over"], "num_envs": args.num_envs,
                      "precision": policy.precision, **machine_info(),
                      "compile_s": round(run["compile_s"], 1),
                      "temp_MB": round(run["exe"].memory_analysis().temp_size_in_bytes / 1e6),

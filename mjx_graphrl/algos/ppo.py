@@ -31,6 +31,9 @@ from mjx_graphrl.errors import ConfigError
 from mjx_graphrl.policies.base import Policy, reset_hidden
 
 DISTRIBUTIONS = ("tanh_normal", "normal")
+# PPOConfig fields that change how the loss replays a recurrent policy's sequences, not what it computes
+# (the same gradients up to float rounding, tested): a run may resume, or a study reuse it, with them changed.
+REPLAY_SWITCHES = ("remat", "unroll_bptt")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,11 +89,13 @@ class PPOConfig:
   """Episodes per evaluation."""
   remat: bool = False
   """Recurrent policies: recompute each BPTT step's activations in the backward pass (jax.checkpoint)
-  instead of storing them for the whole sequence; costs one more forward pass, saves memory traffic."""
-  unroll_bptt: bool = False
+  instead of storing them for the whole sequence; costs one more forward pass, saves memory (legged18
+  recgcn on an H200: 43% less XLA temporary memory, 1.11x faster update than neither switch)."""
+  unroll_bptt: bool = True
   """Recurrent policies: unroll the loss's replay of each sequence in the compiled program (lax.scan's
   unroll) instead of looping over its steps: no loop-carried buffers of stored activations (which XLA
-  zero-filled and copied before every minibatch on the GPU), a longer compile."""
+  zero-filled and copied before every minibatch on the GPU), a longer compile (legged18 recgcn on an
+  H200: 1.45x faster update, 18% less memory; docs/benchmarks.md, session 34)."""
 
   def __post_init__(self):
     ints = ("total_timesteps", "num_envs", "unroll_length", "num_unrolls", "num_minibatches", "update_epochs",
@@ -236,8 +241,10 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
       new_h, out = batched_apply(params, normalized(stats, o), h)
       return reset_hidden(policy, new_h, d), out
     time_major = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), (obs, done))
-    # prevent_cse=False: inside a scan, CSE cannot undo the recomputation (jax.checkpoint's docs).
-    _, out = jax.lax.scan(jax.checkpoint(step, prevent_cse=False) if cfg.remat else step, h0, time_major,
+    # Inside a rolled scan CSE cannot undo the recomputation, so prevent_cse=False (jax.checkpoint's docs)
+    # saves its cost; unrolled, it can (remat with unroll_bptt once compiled to unroll_bptt alone, H200).
+    remat_step = jax.checkpoint(step, prevent_cse=cfg.unroll_bptt)
+    _, out = jax.lax.scan(remat_step if cfg.remat else step, h0, time_major,
                           unroll=cfg.unroll_bptt)  # True: all unroll_length steps
     return jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), out)
 

@@ -171,10 +171,16 @@ def run_config(env: str, env_overrides: dict, policy: str, policy_overrides: dic
 def same_config(saved: dict, config: dict, algo) -> bool:
   """Whether a run's saved config.yaml (`saved`) is `config` (run_config's): a PPOConfig field added
   since the run was trained, at its default value, still matches (else each new field would retrain
-  every study's runs)."""
-  added = {f.name for f in dataclasses.fields(algo) if f.name not in saved.get("algo", {})
+  every study's runs), and the replay switches (ppo.REPLAY_SWITCHES: how, not what) may differ."""
+  from mjx_graphrl.algos.ppo import REPLAY_SWITCHES
+
+  if not isinstance(saved.get("algo"), dict):
+    return False
+  added = {f.name for f in dataclasses.fields(algo) if f.name not in saved["algo"]
            and f.default is not dataclasses.MISSING and _plain(f.default) == config["algo"][f.name]}
-  return saved == {**config, "algo": {k: v for k, v in config["algo"].items() if k not in added}}
+  skip_saved, skip_config = set(REPLAY_SWITCHES), added | set(REPLAY_SWITCHES)
+  return ({**saved, "algo": {k: v for k, v in saved["algo"].items() if k not in skip_saved}}
+          == {**config, "algo": {k: v for k, v in config["algo"].items() if k not in skip_config}})
 
 
 def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy_overrides: dict, algo,
