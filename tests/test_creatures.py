@@ -126,6 +126,14 @@ def test_bad_config_raises_config_error(overrides, message):
     make_env("legged6", **overrides)
 
 
+def test_valid_num_legs_is_the_one_rule():
+  """CreatureSpec, LeggedConfig and the benchmarks' centipede graph all ask valid_num_legs."""
+  from mjx_graphrl.envs.creatures import valid_num_legs
+  assert [n for n in range(12) if valid_num_legs(n)] == [4, 6, 8, 10]
+  assert valid_num_legs(np.int64(18))  # a NumPy integer from a sweep is an integer
+  assert not valid_num_legs(True) and not valid_num_legs(6.0)
+
+
 def test_bad_spec_and_unknown_env():
   with pytest.raises(ConfigError, match="even integer"):
     CreatureSpec(num_legs=5)

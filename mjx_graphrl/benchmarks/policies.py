@@ -19,6 +19,7 @@ import jraph
 import numpy as np
 
 from mjx_graphrl.benchmarks.common import format_table, machine_info, time_steady, write_jsonl
+from mjx_graphrl.envs.creatures import valid_num_legs
 from mjx_graphrl.errors import ArgumentParser, ConfigError, positive_int, writable_file
 from mjx_graphrl.policies import PRECISIONS, make_policy
 
@@ -44,7 +45,7 @@ def centipede(num_legs: int, joints_per_leg: int = 2) -> GraphEnv:
 
   Nodes: torso 0..T-1, then leg l of torso t, joint j at T + (2t + l) * joints_per_leg + j.
   """
-  if num_legs < 4 or num_legs % 2 or joints_per_leg < 1:  # the creatures' own rule (envs/creatures.py)
+  if not valid_num_legs(num_legs) or joints_per_leg < 1:  # the creatures' own rule
     raise ConfigError(f"centipede: need an even num_legs >= 4 and joints_per_leg >= 1, got {num_legs}, "
                       f"{joints_per_leg}")
   torso = num_legs // 2

@@ -21,11 +21,19 @@ CLI: `python -m mjx_graphrl.envs.creatures --legs 18 --joints-per-leg 2 --out as
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import sys
 from pathlib import Path
 
 from mjx_graphrl.config import check
 from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
+
+
+def valid_num_legs(num_legs) -> bool:
+  """The creatures' rule for num_legs (CreatureSpec, LeggedConfig, the benchmarks' centipede graph): an
+  even integer >= 4, for num_legs / 2 torso segments of a left and a right leg."""
+  return isinstance(num_legs, numbers.Integral) and not isinstance(num_legs, bool) and num_legs >= 4 \
+      and num_legs % 2 == 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,8 +86,7 @@ class CreatureSpec:
   """Line-search iterations per Newton iteration."""
 
   def __post_init__(self):
-    check(isinstance(self.num_legs, int) and self.num_legs >= 4 and self.num_legs % 2 == 0,
-          f"creature: num_legs must be an even integer >= 4, got {self.num_legs}")
+    check(valid_num_legs(self.num_legs), f"creature: num_legs must be an even integer >= 4, got {self.num_legs}")
     check(isinstance(self.joints_per_leg, int) and self.joints_per_leg >= 1,
           f"creature: joints_per_leg must be an integer >= 1, got {self.joints_per_leg}")
     for name in ("segment_radius", "segment_spacing", "shin_drop", "limb_radius", "foot_radius",

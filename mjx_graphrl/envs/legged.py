@@ -42,7 +42,7 @@ with contextlib.redirect_stdout(io.StringIO()):
 
 from mjx_graphrl.config import build_config, check
 from mjx_graphrl.envs.base import Env, State
-from mjx_graphrl.envs.creatures import CreatureSpec, creature_xml, leg_joint_name
+from mjx_graphrl.envs.creatures import CreatureSpec, creature_xml, leg_joint_name, valid_num_legs
 
 NODE_FEATURES = 17
 REWARD_TERMS = ("forward", "ctrl", "contact", "healthy")
@@ -107,8 +107,7 @@ class LeggedConfig:
   normalizer takes only 1-D observation leaves, so `nodes` [N, F] would break it)."""
 
   def __post_init__(self):
-    check(isinstance(self.num_legs, (int, np.integer)) and self.num_legs >= 4 and self.num_legs % 2 == 0,
-          f"legged: num_legs must be an even integer >= 4, got {self.num_legs}")
+    check(valid_num_legs(self.num_legs), f"legged: num_legs must be an even integer >= 4, got {self.num_legs}")
     check(isinstance(self.joints_per_leg, (int, np.integer)) and self.joints_per_leg >= 1,
           f"legged: joints_per_leg must be an integer >= 1, got {self.joints_per_leg}")
     check(self.gear > 0, f"legged: gear must be > 0, got {self.gear}")
