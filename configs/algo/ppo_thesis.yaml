@@ -28,6 +28,6 @@ algo:
   num_evals: 20
   eval_envs: 16
   remat: false
-  unroll_bptt: false  # its 16-step replays, unrolled, are not measured (algo=ppo's 5-step ones are)
+  unroll_bptt: true  # 16-step replays unrolled: 1.12x faster updates, +15 s compile (2-core CPU, legged6)
 env:
   episode_length: 200

@@ -1,8 +1,11 @@
 """What algo.remat and algo.unroll_bptt do to recgcn's legged18 update, on whatever device runs this.
 
   python docs/benchmarks/bptt_memory.py [NUM_ENVS] [--precision tf32] [--warmup 2] [--rounds 3] [--out FILE.jsonl]
+      [--thesis] [--env legged18] [--serial]
 
-NUM_ENVS defaults to 256 (a CPU-sized batch; the GPU's is 4096). The four settings' updates are
+NUM_ENVS defaults to 256 (a CPU-sized batch; the GPU's is 4096). --thesis takes the PPO settings of
+configs/algo/ppo_thesis.yaml (seed 001's: 16-step replays, 10 epochs) instead of algo=ppo's shape;
+--serial compiles one setting at a time, so that each compile's seconds are its own. The four settings' updates are
 compiled at once on worker threads (XLA compiles outside the GIL: on a 16-core GPU host this costs
 about one compile, not four), each is warmed up (--warmup updates), and then they are timed interleaved,
 one update of each per round, so that a drift of the card's clock or temperature hits all of them
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import jax
 
-from mjx_graphrl.algos.ppo import make_train
+from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.benchmarks.common import machine_info
 from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
@@ -33,13 +36,26 @@ parser.add_argument("--precision", default="float32", help="policy.precision (tf
 parser.add_argument("--warmup", type=int, default=2, help="untimed updates of each setting first")
 parser.add_argument("--rounds", type=int, default=3, help="timed updates of each setting, interleaved")
 parser.add_argument("--out", default=None, help="append the JSON lines here too")
+parser.add_argument("--thesis", action="store_true", help="configs/algo/ppo_thesis.yaml's PPO settings")
+parser.add_argument("--env", default="legged18")
+parser.add_argument("--serial", action="store_true", help="compile one setting at a time")
 args = parser.parse_args()
 
-env = make_env("legged18")
+
+def config(**over):
+  if not args.thesis:
+    return legged_config(args.num_envs, 10**9, **over)
+  import yaml
+  thesis = yaml.safe_load((Path(__file__).parents[2] / "configs/algo/ppo_thesis.yaml").read_text())["algo"]
+  thesis = {k: v for k, v in thesis.items() if k != "name"}
+  return PPOConfig(**{**thesis, "num_envs": args.num_envs, "total_timesteps": 10**9, **over})
+
+
+env = make_env(args.env)
 policy = make_policy("recgcn", env, precision=args.precision)
 runs = []
 for over in SETTINGS:
-  fns = make_train(legged_config(args.num_envs, 10**9, **over), env, policy)
+  fns = make_train(config(**over), env, policy)
   runs.append({"over": over, "update": jax.jit(lambda s, fns=fns: fns.update(s)[0]),
                "state": jax.jit(fns.init)(jax.random.PRNGKey(0))})
 
@@ -51,7 +67,7 @@ def compile_one(run):
 
 
 t0 = time.perf_counter()
-with ThreadPoolExecutor(len(runs)) as pool:
+with ThreadPoolExecutor(1 if args.serial else len(runs)) as pool:
   for run, (exe, seconds) in zip(runs, pool.map(compile_one, runs)):
     run.update(exe=exe, compile_s=seconds, times=[])
 print(f"compiled {len(runs)} updates in {time.perf_counter() - t0:.1f} s", flush=True)
@@ -63,7 +79,8 @@ for _ in range(args.rounds):
     t = time.perf_counter()
     run["state"] = jax.block_until_ready(run["exe"](run["state"]))
     run["times"].append(time.perf_counter() - t)
-lines = [json.dumps({**run["over"], "num_envs": args.num_envs,
+lines = [json.dumps({**run["over"], "env": args.env, "preset": "ppo_thesis" if args.thesis else "ppo",
+                     "serial_compile": args.serial, "num_envs": args.num_envs,
                      "precision": policy.precision, **machine_info(),
                      "compile_s": round(run["compile_s"], 1),
                      "temp_MB": round(run["exe"].memory_analysis().temp_size_in_bytes / 1e6),
