@@ -1,15 +1,15 @@
-"""What algo.remat and algo.unroll_bptt do to recgcn's legged18 update, on whatever device runs this.
+"""What algo.remat and algo.unroll_bptt do to recgcn's update (legged18 unless --env), on whatever device runs this.
 
   python docs/benchmarks/bptt_memory.py [NUM_ENVS] [--precision tf32] [--warmup 2] [--rounds 3] [--out FILE.jsonl]
       [--thesis] [--env legged18] [--serial]
 
 NUM_ENVS defaults to 256 (a CPU-sized batch; the GPU's is 4096). --thesis takes the PPO settings of
-configs/algo/ppo_thesis.yaml (seed 001's: 16-step replays, 10 epochs) instead of algo=ppo's shape;
---serial compiles one setting at a time, so that each compile's seconds are its own. The four settings' updates are
-compiled at once on worker threads (XLA compiles outside the GIL: on a 16-core GPU host this costs
-about one compile, not four), each is warmed up (--warmup updates), and then they are timed interleaved,
-one update of each per round, so that a drift of the card's clock or temperature hits all of them
-alike. One JSON line per setting: compile seconds, XLA's temporary memory of the compiled update
+configs/algo/ppo_thesis.yaml (seed 001's: 16-step replays, 10 epochs) instead of algo=ppo's shape. The
+four settings' updates are compiled at once on worker threads (XLA compiles outside the GIL: on a
+16-core GPU host this costs about one compile, not four; --serial compiles them one at a time, so that
+each compile's seconds are its own), each is warmed up (--warmup updates), and then they are timed
+interleaved, one update of each per round, so that a drift of the card's clock or temperature hits all
+of them alike. One JSON line per setting: compile seconds, XLA's temporary memory of the compiled update
 (memory_analysis), the median and the minimum seconds per update over the rounds.
 """
 import argparse

@@ -101,12 +101,12 @@ def claim_verdict(winner: np.ndarray, loser: np.ndarray, at_least: bool = False)
     return "holds"
   if _separated(loser, winner):
     return "does not hold (the reverse is significant)"
-  order = "means in the claimed order" if wm >= lm else "means in the other order"
   if at_least:  # a tie is what the claim allows
-    return f"consistent (a tie: intervals overlap, {order})"
+    order = "in the claimed order" if wm >= lm else "in the other order"
+    return f"consistent (a tie: intervals overlap, means {order})"
   if wm > lm:
     return "not significant (intervals overlap)"
-  return f"not supported ({order}; intervals overlap)"
+  return "not supported (means in the other order; intervals overlap)"
 
 
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
