@@ -39,7 +39,8 @@ def test_time_steady_says_whether_its_warm_up_converged(capsys):
   assert steady["warmup_converged"] and "warning" not in capsys.readouterr().err
 
   def slower_each_call(c):  # never steady: each call sleeps twice as long as the one before
-    time.sleep(1e-4 * 2 ** c)
+    # from 5 ms, not 0.1 ms: on a loaded CI runner a sleep's overshoot once made 0.1 and 0.2 ms agree
+    time.sleep(5e-3 * 2 ** c)
     return c + 1
 
   t = time_steady(slower_each_call, 0, window=1, min_warmup_calls=1, max_warmup_calls=6, timed_calls=1)
