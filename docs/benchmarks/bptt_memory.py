@@ -24,6 +24,7 @@ import jax
 from mjx_graphrl.algos.ppo import PPOConfig, make_train
 from mjx_graphrl.benchmarks.common import machine_info
 from mjx_graphrl.benchmarks.ppo import legged_config
+from mjx_graphrl.config import build_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
 
@@ -48,7 +49,7 @@ def config(**over):
   import yaml
   thesis = yaml.safe_load((Path(__file__).parents[2] / "configs/algo/ppo_thesis.yaml").read_text())["algo"]
   thesis = {k: v for k, v in thesis.items() if k != "name"}
-  return PPOConfig(**{**thesis, "num_envs": args.num_envs, "total_timesteps": 10**9, **over})
+  return build_config(PPOConfig, {**thesis, "num_envs": args.num_envs, "total_timesteps": 10**9, **over}, "ppo_thesis")
 
 
 env = make_env(args.env)
