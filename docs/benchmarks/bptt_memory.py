@@ -43,12 +43,16 @@ parser.add_argument("--serial", action="store_true", help="compile one setting a
 args = parser.parse_args()
 
 
-def config(**over):
-  if not args.thesis:
-    return legged_config(args.num_envs, 10**9, **over)
+thesis = None
+if args.thesis:  # read once: each of the four settings starts from it
   import yaml
   thesis = yaml.safe_load((Path(__file__).parents[2] / "configs/algo/ppo_thesis.yaml").read_text())["algo"]
   thesis = {k: v for k, v in thesis.items() if k != "name"}
+
+
+def config(**over):
+  if thesis is None:
+    return legged_config(args.num_envs, 10**9, **over)
   return build_config(PPOConfig, {**thesis, "num_envs": args.num_envs, "total_timesteps": 10**9, **over}, "ppo_thesis")
 
 
