@@ -239,3 +239,32 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
   assert "nothing trained, nothing evaluated" in capsys.readouterr().out
   assert not (tmp_path / "checkpoints").exists() and not (tmp_path / "eval.md").exists()
 
+
+
+def test_ctrl_c_during_the_last_chunk_leaves_a_finished_run(tmp_path, monkeypatch, capsys):
+  """A run whose only chunk Ctrl-C let finish is whole: "done", not interrupted (stop_requested tells
+  train.py to exit 130 all the same)."""
+  import os
+  import signal
+  import time
+
+  from mjx_graphrl.algos import imitation_run
+
+  real, calls = imitation_run.wait_ready, []
+
+  def wait_ready_after_sigint(tree):
+    if not calls:
+      os.kill(os.getpid(), signal.SIGINT)
+      time.sleep(0.05)  # the handler runs in the main thread at its next step
+    calls.append(1)
+    return real(tree)
+
+  monkeypatch.setattr(imitation_run, "wait_ready", wait_ready_after_sigint)
+  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4,
+                           num_iterations=3, eval_sizes=(4,), eval_topologies=("complete",), eval_envs=2,
+                           eval_steps=5)
+  result = imitation_run.run_imitation(tmp_path, 0, "consensus", {"num_robots": 4}, "gcn", {"hidden_size": 8},
+                                       config)
+  assert calls and result["stop_requested"] and not result["interrupted"]
+  assert capsys.readouterr().out.strip().splitlines()[-1].startswith("done: 3 iterations")
+  assert [p.name for p in (tmp_path / "checkpoints").iterdir()] == ["3"] and (tmp_path / "eval.md").is_file()

@@ -173,6 +173,35 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
   assert int(rows[-1]["update"]) == saved[-1]
 
 
+@pytest.mark.parametrize("num_evals,interrupted", [(2, True), (1, False)])
+def test_ctrl_c_during_the_last_chunk_leaves_a_finished_run(tmp_path, capsys, monkeypatch, num_evals, interrupted):
+  """SIGINT while the first chunk computes: with two chunks the run stops short (interrupted); where that
+  chunk is the run's last, the run is whole and says "done", and stop_requested still tells the caller
+  (train.py, the studies) to stop. It used to call a finished run interrupted."""
+  from mjx_graphrl.algos import ppo_run
+
+  real, calls = ppo_run.wait_ready, []
+
+  def wait_ready_after_sigint(tree):  # the loop's first wait is on its first chunk
+    if not calls:
+      os.kill(os.getpid(), signal.SIGINT)
+      time.sleep(0.05)  # the handler runs in the main thread at its next step
+    calls.append(1)
+    return real(tree)
+
+  monkeypatch.setattr(ppo_run, "wait_ready", wait_ready_after_sigint)
+  config = PPOConfig(**SMALL, total_timesteps=2 * 80, num_evals=num_evals)
+  result = run_ppo(tmp_path, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
+  out = capsys.readouterr().out
+  assert result["stop_requested"] and result["interrupted"] == interrupted
+  last = 1 if interrupted else 2  # the chunk's update and the run's last logged row
+  assert int(read_rows(tmp_path / "metrics.csv")[-1]["update"]) == last
+  assert sorted(int(p.name) for p in (tmp_path / "checkpoints").iterdir()) == [last]
+  assert ("interrupted: saved a checkpoint at update 1" in out) == interrupted
+  assert ("Ctrl-C came during the last chunk: the run finished all 2 updates" in out) != interrupted
+  assert out.strip().splitlines()[-1].startswith("interrupted: " if interrupted else "done: ")
+
+
 def test_ctrl_c_is_answered_while_a_jitted_chunk_computes_and_a_second_one_aborts():
   """The training loop waits with interrupt.wait_ready: SIGINT's handler runs while the chunk still
   computes, and a second SIGINT raises KeyboardInterrupt at once. A blocking device_get of a result

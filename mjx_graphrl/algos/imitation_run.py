@@ -40,7 +40,8 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   """Train by imitation, evaluate expert vs policy on every topology and size, write the run dir.
 
   Writes metrics.csv, checkpoints/<iteration>/, eval.md, eval.csv, consensus.png and loss.png under
-  run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics}. Ctrl-C stops
+  run_dir and returns {"rows": evaluation rows, "metrics": last iteration's metrics, "interrupted":
+  stopped short of the last iteration, "stop_requested": Ctrl-C came}. Ctrl-C stops
   after the chunk in flight (or at once while XLA compiles one), saves a checkpoint and still
   evaluates what was learned; before the first chunk there is nothing to save or evaluate (a second
   Ctrl-C aborts).
@@ -95,10 +96,10 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
       pool.shutdown(wait=False, cancel_futures=True)
       if int(state.iteration):
         checkpoint.save(run_dir / "checkpoints", int(state.iteration), state)
-  interrupted = stop.requested
+  interrupted = stop.requested and int(state.iteration) < config.num_iterations  # short of the last one
   if interrupted and not history:  # stopped before the first chunk: nothing learned, so nothing to evaluate
     print(f"interrupted before the first chunk: nothing trained, nothing evaluated; run dir {run_dir}")
-    return {"rows": [], "metrics": {}, "interrupted": interrupted}
+    return {"rows": [], "metrics": {}, "interrupted": interrupted, "stop_requested": True}
 
   if history:
     plots.plot_metric([r["iteration"] for r in history], [r["loss"] for r in history],
@@ -118,4 +119,4 @@ def run_imitation(run_dir, seed: int, env_name: str, env_overrides: dict, policy
   print(f"{status}: {int(state.iteration)} iterations, {int(state.iteration) * steps_per_iteration} env steps, "
         f"final loss {last.get('loss', float('nan')):.3e}, skipped updates {int(state.skipped)}, "
         f"{time.perf_counter() - t0:.0f} s; run dir {run_dir}")
-  return {"rows": rows, "metrics": last, "interrupted": interrupted}
+  return {"rows": rows, "metrics": last, "interrupted": interrupted, "stop_requested": stop.requested}

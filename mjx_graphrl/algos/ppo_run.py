@@ -106,7 +106,9 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   (the whole training state, two kept), policy/<update>/ (params and observation statistics alone, the
   newest kept: what rendering and zero-shot transfer read) and returns the last metrics.
 
-  Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>).
+  Metrics are the mean over seeds (per-seed returns are in metrics.csv as eval_return_seed<i>), with
+  "interrupted" (Ctrl-C stopped the run short of its last update) and "stop_requested" (Ctrl-C came,
+  also where it came during the last chunk and the run is whole) beside them.
   resume: a run dir whose latest checkpoint to continue from (its metrics.csv is appended to).
   cli: "train" or "study", how the notes printed before training name the run's settings.
   """
@@ -138,7 +140,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
       print(f"nothing to train: {resume} already ran {done_updates} of the {config.num_updates} updates "
             f"({config.num_updates * config.steps_per_update:,} env steps) that algo.total_timesteps="
             f"{config.total_timesteps} asks for; give a larger algo.total_timesteps to continue it", flush=True)
-    return {"interrupted": False, "wall_s": 0.0, "updates": done_updates}
+    return {"interrupted": False, "stop_requested": False, "wall_s": 0.0, "updates": done_updates}
   writer = None
   if tensorboard and main:
     from tensorboardX import SummaryWriter
@@ -196,17 +198,22 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
         bar.set_postfix(steps_s=f"{rate:.3g}", eval_return=f"{last['eval_return']:.4g}")
         if multihost.any_process(stop.requested):
           stop.requested = True
-          if main:
+          if main and done_updates < config.num_updates:
             tqdm.write(f"interrupted: saved a checkpoint at update {done_updates}")  # above the bar, not on it
+          elif main:  # the chunk Ctrl-C waited for was the last: the run is whole, not cut short
+            tqdm.write(f"Ctrl-C came during the last chunk: the run finished all {done_updates} updates")
           break
     finally:
       bar.close()
       pool.shutdown(wait=False, cancel_futures=True)
       if writer:
         writer.close()
-  interrupted = stop.requested
+  # `interrupted`: the run stopped short of its last update; `stop_requested`: Ctrl-C came (also during
+  # the last chunk, after which the run is whole), so that the caller stops too.
+  interrupted = stop.requested and done_updates < config.num_updates
+  flags = {"interrupted": interrupted, "stop_requested": stop.requested}
   if not main:  # the other processes of a multi-host run: process 0 reports
-    return {**last, "interrupted": interrupted}
+    return {**last, **flags}
   wall = time.perf_counter() - t0
   if (run_dir / "metrics.csv").is_file():  # this run dir's rows: the whole run where it was resumed in place
     from mjx_graphrl import plots
@@ -220,7 +227,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
   print(f"{status}: {label} {policy_name}, {done_updates * steps_per_update:,} env steps x {config.num_seeds} "
         f"seed(s) on {jax.device_count()} device(s), eval return {ret:.4g},"
         f" last chunk {rate:,.0f} env-steps/s, wall {wall:.0f} s; run dir {run_dir}")
-  return {**last, "interrupted": interrupted, "wall_s": wall}
+  return {**last, **flags, "wall_s": wall}
 
 
 def save_policy(run_dir: str | Path, update: int, state) -> Path:

@@ -232,7 +232,7 @@ def train_ppo(runs_dir: Path, env: str, env_overrides: dict, policy: str, policy
     (run_dir / "config.yaml").write_text(text)
   result = run_ppo(run_dir, seed, env, env_overrides, policy, policy_overrides, algo, tensorboard=False,
                    resume=str(run_dir) if done else None, cli="study")
-  if result["interrupted"]:  # Ctrl-C: stop the study too, rather than tabulate a half-trained run
+  if result["stop_requested"]:  # Ctrl-C: stop the study too (a run it left whole is reused next time)
     raise KeyboardInterrupt
   return PPORun(env, policy, env_overrides, policy_overrides, run_dir)
 
