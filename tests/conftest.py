@@ -46,6 +46,24 @@ def cpu_subprocess_env() -> dict:
   return {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}
 
 
+def sigint_at_first_wait(monkeypatch, module) -> list:
+  """Patch `module.wait_ready` (a training loop's wait on its chunk) to send this process SIGINT at its
+  first call, as a Ctrl-C during the first chunk. Returns the list its calls append to."""
+  import time
+
+  real, calls = module.wait_ready, []
+
+  def wait_ready_after_sigint(tree):
+    if not calls:
+      os.kill(os.getpid(), signal.SIGINT)
+      time.sleep(0.05)  # the handler runs in the main thread at its next step
+    calls.append(1)
+    return real(tree)
+
+  monkeypatch.setattr(module, "wait_ready", wait_ready_after_sigint)
+  return calls
+
+
 # Files whose tests take minutes each (whole small studies, notebooks, train.py subprocesses) run first,
 # so that pytest-xdist's two workers do not end with one of them alone on a long test.
 LONG_FIRST = ("test_studies.py", "test_notebooks.py", "test_ppo_run.py")

@@ -24,6 +24,10 @@ TRAIN_TOPOLOGIES = ("complete", "cycle", "line", "random")
 SMALL = {"num_envs": 16, "rollout_length": 25, "num_iterations": 30, "sgd_steps": 10, "batch_size": 128,
          "buffer_size": 4000, "beta_decay": 0.8}
 
+# A run_imitation of three iterations (one chunk), evaluated on one small graph: seconds on a CPU.
+TINY_RUN = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4, num_iterations=3,
+                           eval_sizes=(4,), eval_topologies=("complete",), eval_envs=2, eval_steps=5)
+
 
 def train(mode, policy_name, seed=0, **overrides):
   env = make_env("consensus", num_robots=6, topology=TRAIN_TOPOLOGIES)
@@ -228,11 +232,8 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
     return pool.submit(lambda: None if release.wait(6) else jitted.lower(*args).compile())
 
   monkeypatch.setattr(imitation_run, "compile_ahead", slow_compile)
-  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4,
-                           num_iterations=3, eval_sizes=(4,), eval_topologies=("complete",), eval_envs=2,
-                           eval_steps=5)
   result = imitation_run.run_imitation(tmp_path, 0, "consensus", {"num_robots": 4}, "gcn", {"hidden_size": 8},
-                                       config)
+                                       TINY_RUN)
   assert result["interrupted"] and result["rows"] == []
   assert time.perf_counter() - signalled[0] < 3.0  # neither the 6 s compile, the chunk nor an evaluation
   release.set()
@@ -244,27 +245,13 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
 def test_ctrl_c_during_the_last_chunk_leaves_a_finished_run(tmp_path, monkeypatch, capsys):
   """A run whose only chunk Ctrl-C let finish is whole: "done", not interrupted (stop_requested tells
   train.py to exit 130 all the same)."""
-  import os
-  import signal
-  import time
+  from conftest import sigint_at_first_wait
 
   from mjx_graphrl.algos import imitation_run
 
-  real, calls = imitation_run.wait_ready, []
-
-  def wait_ready_after_sigint(tree):
-    if not calls:
-      os.kill(os.getpid(), signal.SIGINT)
-      time.sleep(0.05)  # the handler runs in the main thread at its next step
-    calls.append(1)
-    return real(tree)
-
-  monkeypatch.setattr(imitation_run, "wait_ready", wait_ready_after_sigint)
-  config = ImitationConfig(num_envs=2, rollout_length=4, buffer_size=8, sgd_steps=1, batch_size=4,
-                           num_iterations=3, eval_sizes=(4,), eval_topologies=("complete",), eval_envs=2,
-                           eval_steps=5)
+  calls = sigint_at_first_wait(monkeypatch, imitation_run)
   result = imitation_run.run_imitation(tmp_path, 0, "consensus", {"num_robots": 4}, "gcn", {"hidden_size": 8},
-                                       config)
+                                       TINY_RUN)
   assert calls and result["stop_requested"] and not result["interrupted"]
   assert capsys.readouterr().out.strip().splitlines()[-1].startswith("done: 3 iterations")
   assert [p.name for p in (tmp_path / "checkpoints").iterdir()] == ["3"] and (tmp_path / "eval.md").is_file()

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import FAST_COMPILE, ROOT
+from conftest import FAST_COMPILE, ROOT, sigint_at_first_wait
 
 from mjx_graphrl.algos.ppo import PPOConfig
 from mjx_graphrl.algos.ppo_run import run_ppo, start_notes
@@ -180,20 +180,11 @@ def test_ctrl_c_during_the_last_chunk_leaves_a_finished_run(tmp_path, capsys, mo
   (train.py, the studies) to stop. It used to call a finished run interrupted."""
   from mjx_graphrl.algos import ppo_run
 
-  real, calls = ppo_run.wait_ready, []
-
-  def wait_ready_after_sigint(tree):  # the loop's first wait is on its first chunk
-    if not calls:
-      os.kill(os.getpid(), signal.SIGINT)
-      time.sleep(0.05)  # the handler runs in the main thread at its next step
-    calls.append(1)
-    return real(tree)
-
-  monkeypatch.setattr(ppo_run, "wait_ready", wait_ready_after_sigint)
+  calls = sigint_at_first_wait(monkeypatch, ppo_run)
   config = PPOConfig(**SMALL, total_timesteps=2 * 80, num_evals=num_evals)
   result = run_ppo(tmp_path, 0, "consensus", SWARM, "gcn", {"hidden_size": 8}, config, tensorboard=False)
   out = capsys.readouterr().out
-  assert result["stop_requested"] and result["interrupted"] == interrupted
+  assert calls and result["stop_requested"] and result["interrupted"] == interrupted
   last = 1 if interrupted else 2  # the chunk's update and the run's last logged row
   assert int(read_rows(tmp_path / "metrics.csv")[-1]["update"]) == last
   assert sorted(int(p.name) for p in (tmp_path / "checkpoints").iterdir()) == [last]
