@@ -241,7 +241,6 @@ def test_ctrl_c_while_the_first_chunk_compiles_stops_at_once_with_nothing_to_eva
   assert not (tmp_path / "checkpoints").exists() and not (tmp_path / "eval.md").exists()
 
 
-
 def test_ctrl_c_during_the_last_chunk_leaves_a_finished_run(tmp_path, monkeypatch, capsys):
   """A run whose only chunk Ctrl-C let finish is whole: "done", not interrupted (stop_requested tells
   train.py to exit 130 all the same)."""
