@@ -201,9 +201,9 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   except KeyboardInterrupt:  # Ctrl-C before the loop, pressed twice, or in the final evaluation: one line
     print(interrupted_line(run_dir, algo_name), file=sys.stderr)
     exit_skipping_teardown(130)  # orbax names a checkpoint <step> only once it is whole
-  # Stopped early, all written: not a finished run for `train.py ... && next`. A run that Ctrl-C let finish
-  # its last chunk exits 130 too, as a program stopped by Ctrl-C does, so that `&& next` does not start.
-  if result.get("interrupted") or result.get("stop_requested"):
+  # Ctrl-C came (all written): not a finished run for `train.py ... && next`. That holds for a run Ctrl-C
+  # let finish its last chunk too, as for any program stopped by Ctrl-C, so that `&& next` does not start.
+  if result.get("stop_requested"):  # (set wherever "interrupted" is)
     exit_skipping_teardown(130)  # without joining a compile that Ctrl-C left running
 
 
