@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -49,8 +50,6 @@ def cpu_subprocess_env() -> dict:
 def sigint_at_first_wait(monkeypatch, module) -> list:
   """Patch `module.wait_ready` (a training loop's wait on its chunk) to send this process SIGINT at its
   first call, as a Ctrl-C during the first chunk. Returns the list its calls append to."""
-  import time
-
   real, calls = module.wait_ready, []
 
   def wait_ready_after_sigint(tree):

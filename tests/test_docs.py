@@ -3,14 +3,15 @@
 A results folder under docs/results/ is ignored by .gitignore's `results/` and must be added with
 `git add -f`: a link to one that was not would work here and break on every clone.
 """
+import functools
 import pathlib
 import re
 import shutil
 import subprocess
 
 import pytest
+from conftest import ROOT
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
 LINK = re.compile(r"\]\(([^)\s]+)\)")  # [text](target) and ![alt](target)
 
 
@@ -18,6 +19,7 @@ def doc_files() -> list[pathlib.Path]:
   return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
 
+@functools.cache  # one `git ls-files` for all the docs
 def tracked_files() -> set[pathlib.Path] | None:
   """Paths git tracks (None outside a git checkout, where existence is all that can be checked)."""
   if shutil.which("git") is None or not (ROOT / ".git").exists():

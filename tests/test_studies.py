@@ -427,21 +427,21 @@ def test_a_study_run_that_stopped_part_way_is_resumed_and_a_finished_one_reused(
   assert "it held a run with other settings, now kept as" in capsys.readouterr().out
 
 
-def test_a_ctrl_c_that_let_its_run_finish_still_stops_the_study(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stop_requested", [True, False])
+def test_a_ctrl_c_that_let_its_run_finish_still_stops_the_study(tmp_path, monkeypatch, stop_requested):
   """run_ppo reports a Ctrl-C that came during a run's last chunk as stop_requested, not interrupted
-  (the run is whole, and reused next time): the study stops all the same."""
+  (the run is whole, and reused next time): the study stops all the same, and goes on without one."""
   from mjx_graphrl.algos import ppo_run
   from mjx_graphrl.algos.ppo import PPOConfig
   from mjx_graphrl.studies.common import train_ppo
 
   algo = PPOConfig(num_envs=8, unroll_length=5, num_unrolls=2, num_minibatches=4, total_timesteps=80)
-  for stop in (True, False):
-    monkeypatch.setattr(ppo_run, "run_ppo", lambda *a, stop=stop, **k: {"interrupted": False, "stop_requested": stop})
-    if stop:
-      with pytest.raises(KeyboardInterrupt):
-        train_ppo(tmp_path, "consensus", SWARM, "gcn", {}, algo, 0)
-    else:
-      assert train_ppo(tmp_path, "consensus", SWARM, "gcn", {}, algo, 0).policy == "gcn"
+  monkeypatch.setattr(ppo_run, "run_ppo", lambda *a, **k: {"interrupted": False, "stop_requested": stop_requested})
+  if stop_requested:
+    with pytest.raises(KeyboardInterrupt):
+      train_ppo(tmp_path, "consensus", SWARM, "gcn", {}, algo, 0)
+  else:
+    assert train_ppo(tmp_path, "consensus", SWARM, "gcn", {}, algo, 0).policy == "gcn"
 
 
 def test_eval_curve_keeps_an_evaluation_where_one_seed_is_not_finite(tmp_path):
