@@ -4,6 +4,8 @@
 #   call 1: BS="4096 16384" POL="mlp recgcn" PARTS="probe:20 envs:110 pol:110 scale1:200 legged:150" bash docs/benchmarks/gpu_job.sh
 #   call 2: ENVS="legged18 ant" BS=4096 POL=recgcn PR="tf32 float32" PARTS="envs:100 legged:220 seeds:150" bash ...
 #   call 3: RUN=/tmp/none PARTS="brax:290 seeds:170 render:70" bash ...
+# (Those slots were session 9's: by session 38's H100, `envs` needs ~150 s for ant, legged6 and legged18 at
+# 4096 envs, each creature's init and warm-up taking 15-55 s; a shorter slot cuts the last creature.)
 # Session 10 (H200): PROF="recgcn:tf32 mlp:float32" PARTS="probe:20 egl:60 prof:330 lvm:140" bash ... (prof
 # then took POLICY:PRECISION pairs). Parts added then: egl (rendering with GLVND's loaders carried in
 # .whl/egl, see egl_env), prof (docs/benchmarks/profile_update.py once per line "POLICY PRECISION [JSON]"
