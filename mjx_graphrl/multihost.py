@@ -52,6 +52,18 @@ def to_global(tree: Any) -> Any:
   return jax.tree_util.tree_map(lambda x: jax.device_put(np.asarray(x), sharding), tree)
 
 
+def to_global_like(tree: Any, like: Any) -> Any:
+  """Host values (equal on every process) as global arrays laid out as the arrays of `like` are, e.g.
+  a restored checkpoint put back on the shardings of the fresh state: a chunk compiled for the fresh
+  layout refuses a replicated state once its first call has returned the sharded one. Unchanged with
+  one process, where jit takes host values as they are."""
+  if jax.process_count() == 1:
+    return tree
+  return jax.tree_util.tree_map(
+    lambda x, ref: jax.make_array_from_callback(np.shape(x), ref.sharding, lambda index: np.asarray(x)[index]),
+    tree, like)
+
+
 def to_host(tree: Any) -> Any:
   """Numpy copies of the global values of `tree` on every process (shards held elsewhere gathered)."""
   if jax.process_count() == 1:

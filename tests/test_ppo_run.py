@@ -330,12 +330,14 @@ def train_processes(run_dir, timesteps, processes, *extra):
 def test_two_processes_train_and_resume_like_one_process_with_two_devices(tmp_path):
   """Multi-host through jax.distributed (2 CPU processes on localhost, one device each): the same
   global computation as one process with 2 devices, including a stop and a resume."""
-  train_processes(tmp_path / "one", 4 * 80, 1, "algo.num_evals=2")  # evaluations after updates 2, 4
+  train_processes(tmp_path / "one", 4 * 80, 1, "algo.num_evals=4")  # evaluations after updates 1-4
   multi = tmp_path / "multi"
-  outs = train_processes(multi, 2 * 80, 2, "algo.num_evals=1")  # stops after update 2
-  assert "done: consensus gcn, 160 env steps" in outs[0] and "done:" not in outs[1]  # process 0 reports
-  assert [p.name for p in (multi / "checkpoints").iterdir()] == ["2"]
-  train_processes(multi, 4 * 80, 2, "algo.num_evals=2", f"resume={multi}")
+  outs = train_processes(multi, 1 * 80, 2, "algo.num_evals=1")  # stops after update 1
+  assert "done: consensus gcn, 80 env steps" in outs[0] and "done:" not in outs[1]  # process 0 reports
+  assert [p.name for p in (multi / "checkpoints").iterdir()] == ["1"]
+  # Three chunks after the resume, one compiled program: the restored state must come back laid out as
+  # the chunk returns it (replicated, it ran the first chunk and was refused by the second).
+  train_processes(multi, 4 * 80, 2, "algo.num_evals=4", f"resume={multi}")
   one, two = read_rows(tmp_path / "one" / "metrics.csv"), read_rows(multi / "metrics.csv")
   assert [int(r["update"]) for r in two] == [1, 2, 3, 4]  # one writer: no row twice
   for a, b in zip(one, two):

@@ -130,7 +130,7 @@ def run_ppo(run_dir, seed: int, env_name: str, env_overrides: dict, policy_name:
     path = checkpoint.latest(Path(resume) / "checkpoints")
     if path is None:
       raise ConfigError(f"resume: no checkpoint under {Path(resume) / 'checkpoints'}")
-    state = multihost.to_global(checkpoint.restore(path, state))
+    state = multihost.to_global_like(checkpoint.restore(path, state), state)
   done_updates = int(multihost.to_host(state.update)[0])
   if resume and main:  # rows a killed run logged after its last checkpoint are trained again: drop them
     drop_rows_after(run_dir / "metrics.csv", "update", done_updates)
