@@ -189,6 +189,10 @@ def test_non_finite_updates_are_skipped():
   state, metrics, _ = train_probe(env, "mlp", updates=2)
   assert int(metrics["skipped_updates"][-1]) == 2 * PROBE["update_epochs"] * PROBE["num_minibatches"]
   assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(state.params))
+  # Nothing was learned from: the losses say NaN (not 0, which reads as converged) and no epoch ran.
+  for k in ("loss", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
+    assert np.isnan(np.asarray(metrics[k])).all(), (k, metrics[k])
+  assert (np.asarray(metrics["epochs_run"]) == 0).all()
 
 
 def test_a_skipped_minibatch_leaves_the_update_metrics_finite():

@@ -307,7 +307,10 @@ def make_train(config: PPOConfig, env: Env, policy: Policy, shard=None) -> PPOFu
                    state.update + 1, state.skipped + skipped)
     applied, logged = m.pop("applied"), m.pop("logged")
     # where(), not a product: a skipped minibatch's NaN loss would make NaN * 0 = NaN of every average.
-    metrics = {k: jnp.sum(jnp.where(logged > 0, v, 0.0)) / jnp.maximum(jnp.sum(logged), 1.0) for k, v in m.items()}
+    # An update whose minibatches were all skipped logs NaN losses (as imitation does), not a calm-looking 0.
+    num_logged = jnp.sum(logged)
+    metrics = {k: jnp.where(num_logged > 0, jnp.sum(jnp.where(logged > 0, v, 0.0)) / jnp.maximum(num_logged, 1.0),
+                            jnp.nan) for k, v in m.items()}
     metrics.update({
       "update": new.update,
       "episode_return": jnp.where(ret_count > 0, ret_sum / jnp.maximum(ret_count, 1.0), jnp.nan),
