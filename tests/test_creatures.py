@@ -119,6 +119,8 @@ def test_any_even_leg_count_through_config():
   ({"frame_skip": 0}, "frame_skip"),
   ({"healthy_z_range": (1.0, 0.5)}, "healthy_z_range"),
   ({"randomize_mass": 1.5}, "randomize_mass"),
+  ({"healthy_reward": float("nan")}, "healthy_reward must be finite"),
+  ({"ctrl_cost_weight": float("inf")}, "ctrl_cost_weight must be finite"),
   ({"legs": 6}, "unknown legged env option"),
 ])
 def test_bad_config_raises_config_error(overrides, message):

@@ -165,6 +165,16 @@ def test_nan_state_ends_episode_and_auto_resets(randomized):
   assert set(out.info) == set(states.info)
 
 
+def test_non_finite_action_ends_episode_and_a_wrong_sized_one_is_refused(randomized):
+  env, states, step = randomized
+  action = jnp.zeros((BATCH, env.action_size)).at[0, 0].set(jnp.inf)  # MJX clamps it: the state stays finite
+  out = step(states, action)
+  np.testing.assert_array_equal(out.done, [1.0, 0.0])
+  assert bool(jnp.all(jnp.isfinite(out.reward))) and abs(float(out.reward[0])) < 1e3  # not nan_to_num(-inf)
+  with pytest.raises(ValueError, match=rf"action must have shape \({env.action_size},\)"):
+    step(states, jnp.zeros((BATCH, 1)))  # MJX would broadcast it to every actuator
+
+
 def test_leaving_height_band_ends_episode(randomized):
   env, states, step = randomized
   d = states.pipeline_state

@@ -120,6 +120,10 @@ class LeggedConfig:
     check(self.episode_length >= 1, f"legged: episode_length must be >= 1, got {self.episode_length}")
     for name in ("ctrl_cost_weight", "contact_cost_weight", "contact_force_max", "reset_noise_scale"):
       check(getattr(self, name) >= 0, f"legged: {name} must be >= 0, got {getattr(self, name)}")
+    # (contact_force_max may be inf: no clipping; an infinite weight would make every reward -inf or NaN)
+    for name in ("forward_reward_weight", "healthy_reward", "ctrl_cost_weight", "contact_cost_weight",
+                 "reset_noise_scale"):
+      check(np.isfinite(getattr(self, name)), f"legged: {name} must be finite, got {getattr(self, name)}")
     check(len(self.healthy_z_range) == 2 and 0 <= self.healthy_z_range[0] < self.healthy_z_range[1],
           f"legged: healthy_z_range must be (low, high) with 0 <= low < high, got {self.healthy_z_range}")
     for name in ("randomize_mass", "randomize_friction"):
@@ -337,13 +341,18 @@ class LeggedEnv(Env):
 
   def step(self, state: State, action: jax.Array) -> State:
     """Advance `frame_skip` physics steps. action: [A] in actuator order, in [-1, 1]."""
+    if jnp.shape(action) != (self.action_size,):  # MJX would broadcast a [1] or [] action to every actuator
+      raise ValueError(f"legged: step: action must have shape ({self.action_size},) (vmap over envs), "
+                       f"got {jnp.shape(action)}")
     cfg = self.config
     mx = self._model(state.info)
     d0 = state.pipeline_state
     d = d0.replace(ctrl=action)
     d = jax.lax.scan(lambda d, _: (mjx.step(mx, d), None), d, None, length=cfg.frame_skip)[0]
 
-    finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+    # A non-finite action counts too: MJX clamps an inf to the ctrlrange (the state stays finite), but its
+    # control cost would be -inf.
+    finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)) & jnp.all(jnp.isfinite(action))
     z = d.qpos[2]
     low, high = cfg.healthy_z_range
     healthy = (z >= low) & (z <= high)
