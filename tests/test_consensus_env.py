@@ -100,11 +100,59 @@ def test_disk_graph_follows_the_robots():
   d = np.linalg.norm(p[:, None] - p[None], axis=-1)
   expected = (d < 0.7) & ~np.eye(12, dtype=bool)
   np.testing.assert_array_equal(np.asarray(s.obs["adjacency"]) > 0, expected)
-  # labels are the connected components of that graph
-  labels = np.asarray(s.pipeline_state.labels)
-  for i in range(12):
-    for j in np.flatnonzero(expected[i]):
-      assert labels[i] == labels[j]
+  # The groups disagreement is measured in are the components of the graph the episode started with.
+  start = env.reset(jax.random.PRNGKey(2))
+  np.testing.assert_array_equal(np.asarray(s.pipeline_state.labels),
+                                np.asarray(topo.component_labels(start.pipeline_state.adjacency)))
+
+
+def test_scattering_the_robots_out_of_range_is_not_consensus():
+  """On a disk graph, driving robots apart (minus 5x the expert) splits the graph into single robots:
+  measured within the components of each step, that read as consensus, 5x faster than the expert's,
+  with a better reward. Measured within the reset's components, it is the spread it is."""
+  env = make_env("consensus", num_robots=6, topology="disk", episode_length=300)
+  states = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 16))
+  connected = np.array([len(np.unique(lab)) == 1 for lab in np.asarray(states.pipeline_state.labels)])
+  assert connected.sum() >= 4  # episodes that start as one group (the others start split)
+
+  def run(gain):
+    def body(s, _):
+      s = jax.vmap(env.step)(s, gain * jax.vmap(env.expert_action)(s).reshape(16, -1))
+      return s, s.reward
+    final, rewards = jax.lax.scan(body, states, None, length=300)
+    return final, rewards.sum(0)
+
+  expert, expert_return = jax.jit(lambda: run(1.0))()
+  scatter, scatter_return = jax.jit(lambda: run(-5.0))()
+  init = np.asarray(states.info["init_disagreement"])
+  assert (np.asarray(scatter.metrics["consensus_time"]) == -1).all()
+  assert (np.asarray(scatter.metrics["disagreement"]) > init).all()
+  assert (np.asarray(scatter_return) < np.asarray(expert_return)).all()
+  assert (np.asarray(expert.metrics["consensus_time"])[connected] > 0).all()
+
+
+def test_consensus_time_is_when_consensus_began_to_hold():
+  """A controller that dips below the threshold and is pushed out again gets the time of its second
+  arrival, not its first."""
+  env = make_env("consensus", num_robots=6, topology="complete", consensus_eps=0.1)
+  s = env.reset(jax.random.PRNGKey(4))
+  step = jax.jit(env.step)
+
+  def expert_until_reached(s, t):
+    while float(s.metrics["consensus_time"]) < 0:
+      s, t = step(s, env.expert_action(s)), t + 1
+    return s, t
+
+  s, first = expert_until_reached(s, 0)
+  assert float(s.metrics["consensus_time"]) == pytest.approx(first * env.dt)
+  spread = 20.0 * (s.pipeline_state.positions - s.pipeline_state.positions.mean(0))  # push them apart
+  s = step(s, spread / env.dt)
+  assert float(s.metrics["consensus_time"]) == -1.0
+  s, second = expert_until_reached(s, first + 1)
+  assert second > first + 1
+  for _ in range(5):  # and it stays that time while consensus holds
+    s = step(s, env.expert_action(s))
+  assert float(s.metrics["consensus_time"]) == pytest.approx(second * env.dt)
 
 
 def test_shapes_under_jit_and_vmap_for_100_robots():
@@ -187,6 +235,9 @@ def test_a_topology_named_twice_still_follows_the_robots():
   ({"num_robots": 1}, "num_robots must be an integer >= 2"),
   ({"dt": 0.0}, "dt must be > 0"),
   ({"gain": -1.0}, "gain must be > 0"),
+  ({"gain": float("inf")}, "gain must be finite"),
+  ({"comm_radius": float("inf")}, "comm_radius must be finite"),
+  ({"weight_range": (0.5, float("inf"))}, "weight_range must be finite"),
   ({"topology": "star"}, "unknown topology 'star'"),
   ({"topology": ("cycle", "tree")}, "unknown topology 'tree'"),
   ({"radius": 1.0}, "unknown consensus env option(s) radius"),

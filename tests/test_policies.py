@@ -240,6 +240,11 @@ def test_bad_config_is_a_config_error(name, overrides, match):
     make_policy(name, centipede(4), **overrides)
 
 
+def test_the_consensus_network_refuses_a_non_finite_log_std(swarm):
+  with pytest.raises(ConfigError, match="log_std_init must be finite, got nan"):
+    make_policy("consensus", swarm[0], log_std_init=float("nan"))
+
+
 @pytest.mark.parametrize("name,extra", [("gcn", {}), ("recgcn", {}), ("recgcn", {"encoder_size": 5})])
 def test_separate_critic_keeps_value_gradients_out_of_the_actor(name, extra):
   env = centipede(6)

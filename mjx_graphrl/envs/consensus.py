@@ -13,6 +13,7 @@ Observations (`State.obs`):
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -47,13 +48,14 @@ class ConsensusConfig:
   edge_prob: float = 0.3
   """Edge probability of the `random` (connected Erdos-Renyi) topology."""
   comm_radius: float = 1.0
-  """Communication radius of the `disk` topology (recomputed every step)."""
+  """Communication radius of the `disk` topology (its graph is recomputed every step)."""
   weighted: bool = False
   """Draw edge weights from `weight_range` (disk: 1 - distance / comm_radius) instead of 1."""
   weight_range: tuple[float, float] = (0.5, 1.5)
   """Range of random edge weights when `weighted`."""
   consensus_eps: float = 0.01
-  """Consensus is reached once disagreement < consensus_eps * initial disagreement."""
+  """Consensus is reached once disagreement <= consensus_eps * initial disagreement, and stays so: the
+  consensus time is the first step from which it holds to the episode's end."""
   control_cost: float = 0.01
   """Reward = -disagreement - control_cost * mean_i |u_i|^2."""
 
@@ -76,6 +78,9 @@ class ConsensusConfig:
           f"consensus: weight_range must be (low, high) with 0 < low <= high, got {self.weight_range}")
     check(0 < self.consensus_eps < 1, f"consensus: consensus_eps must be in (0, 1), got {self.consensus_eps}")
     check(self.control_cost >= 0, f"consensus: control_cost must be >= 0, got {self.control_cost}")
+    for name in ("dt", "gain", "init_radius", "comm_radius", "control_cost"):  # inf passes the checks above
+      check(math.isfinite(getattr(self, name)), f"consensus: {name} must be finite, got {getattr(self, name)}")
+    check(math.isfinite(self.weight_range[1]), f"consensus: weight_range must be finite, got {self.weight_range}")
     object.__setattr__(self, "num_robots", int(self.num_robots))
     object.__setattr__(self, "topology", names if len(names) > 1 else names[0])
 
@@ -89,7 +94,9 @@ class SwarmState:
   """The simulator's state (State.pipeline_state) of one env.
 
   positions [N, 2]; adjacency [N, N] (weighted, zero diagonal); labels [N] int32 connected-component
-  label of each robot; topology int32 index into the config's topologies.
+  label of each robot in the graph the episode started with; topology int32 index into the config's
+  topologies. Disagreement is measured within those groups for the whole episode: on a disk graph the
+  edges follow the robots but the groups do not, so pushing robots out of range cannot read as consensus.
   """
 
   positions: jax.Array
@@ -259,22 +266,24 @@ class ConsensusEnv(Env):
       speed = jnp.linalg.norm(u, axis=-1, keepdims=True)
       u = u * jnp.minimum(1.0, cfg.max_speed / jnp.maximum(speed, 1e-12))
     positions = s.positions + cfg.dt * u
-    adjacency, labels = s.adjacency, s.labels
-    if self._has_disk:  # the proximity graph follows the robots
+    adjacency = s.adjacency
+    if self._has_disk:  # the proximity graph follows the robots (its reset components, s.labels, do not)
       is_disk = self._is_disk(s.topology)
       disk_adj = topo.disk(positions, cfg.comm_radius)
       if cfg.weighted:
         disk_adj = topo.disk_weights(positions, disk_adj, cfg.comm_radius)
       adjacency = jnp.where(is_disk, disk_adj, adjacency)
-      labels = jnp.where(is_disk, topo.component_labels(adjacency), labels)
-    s = s.replace(positions=positions, adjacency=adjacency, labels=labels)
+    s = s.replace(positions=positions, adjacency=adjacency)
 
     steps = state.info["steps"] + 1
     dis = self._disagreement(s)
     control = jnp.mean(jnp.sum(u**2, axis=-1))
-    reached = dis < cfg.consensus_eps * state.info["init_disagreement"]
+    # <=: a swarm that starts in consensus (one robot per group) has reached it. The time restarts
+    # whenever the disagreement rises above the threshold again, so it is the time from which consensus
+    # held (not a first dip that a controller could overshoot out of; the expert's decay is monotone).
+    reached = dis <= cfg.consensus_eps * state.info["init_disagreement"]
     prev = state.info["consensus_time"]
-    consensus_time = jnp.where((prev < 0) & reached, steps * cfg.dt, prev)
+    consensus_time = jnp.where(reached, jnp.where(prev < 0, steps * cfg.dt, prev), -1.0)
     finite = jnp.all(jnp.isfinite(positions))
     init = state.info["init_disagreement"]
     # A swarm that blew up scores as if it stayed at its initial disagreement for the rest of the

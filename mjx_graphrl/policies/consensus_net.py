@@ -12,6 +12,7 @@ Then two regressors shared by all robots, decoupled by axis as in the seed's v2 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import flax.linen as nn
 import jax
@@ -45,6 +46,7 @@ class ConsensusNetConfig:
     check(self.normalization in NORMALIZATIONS,
           f"consensus policy: unknown normalization '{self.normalization}'; valid choices: {', '.join(NORMALIZATIONS)}")
     activation(self.activation)
+    check(math.isfinite(self.log_std_init), f"consensus policy: log_std_init must be finite, got {self.log_std_init}")
 
 
 def consensus_inputs(offsets: jax.Array, adjacency: jax.Array, normalization: str):
