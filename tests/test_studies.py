@@ -305,6 +305,17 @@ def test_ratio_ci_brackets_the_ratio_of_means_and_needs_a_positive_denominator()
   # mean <= 0, more than the 2.5% tail: no bounded 95% interval (it once read [82%, 305%])
   assert np.isnan(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7])).all()
   assert np.isfinite(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7], level=0.9)).all()  # 5% tail
+  # Fewer than a tail of resamples without a positive denominator: they are the top of the distribution
+  # (unbounded ratios), not left out, so 2.5% of resamples lie above the upper bound, not 2.5% of the rest.
+  num, den = np.array([1.0, 1.2, 0.9, 1.1, 1.0]), np.array([0.9, -0.2, 0.8, 0.7, -0.1])
+  low, high = ratio_ci(num, den)
+  rng = np.random.default_rng(123)  # an independent bootstrap of the same two means
+  top = num[rng.integers(0, 5, (200_000, 5))].mean(1)
+  bottom = den[rng.integers(0, 5, (200_000, 5))].mean(1)
+  above = (bottom <= 0) | (top > high * np.where(bottom > 0, bottom, np.inf))
+  below = (bottom > 0) & (top < low * bottom)
+  assert 0.005 < (bottom <= 0).mean() < 0.025  # the case: some resamples unbounded, fewer than a tail
+  assert abs(above.mean() - 0.025) < 0.003 and abs(below.mean() - 0.025) < 0.003, (above.mean(), below.mean())
 
 
 def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():

@@ -39,9 +39,10 @@ def mean_ci(values, axis: int = -1, level: float = LEVEL) -> tuple[np.ndarray, n
 
 def ratio_ci(numerator, denominator, level: float = LEVEL, resamples: int = 10_000, seed: int = 0):
   """Percentile bootstrap interval of mean(numerator) / mean(denominator), seeds [S] of each resampled
-  apart (they are different runs). Resamples whose denominator mean is <= 0 have no ratio: where they
-  are more than a tail ((1 - level) / 2 of all), the interval is unbounded and NaN is returned (leaving
-  them out once gave a bounded interval that was not one). Returns (low, high); NaN with fewer than 2
+  apart (they are different runs). A resample whose denominator mean is <= 0 counts as an unbounded
+  ratio (+-inf, the sign of its numerator): where a bound falls among those, the interval is unbounded
+  and NaN is returned. (Leaving them out once gave a bounded interval that was not one, and shifted
+  both bounds down whenever fewer than a tail were left out.) Returns (low, high); NaN with fewer than 2
   finite seeds on either side."""
   num, den = (np.asarray(v, np.float64) for v in (numerator, denominator))
   num, den = num[np.isfinite(num)], den[np.isfinite(den)]
@@ -50,10 +51,11 @@ def ratio_ci(numerator, denominator, level: float = LEVEL, resamples: int = 10_0
   rng = np.random.default_rng(seed)
   top = num[rng.integers(0, len(num), (resamples, len(num)))].mean(axis=1)
   bottom = den[rng.integers(0, len(den), (resamples, len(den)))].mean(axis=1)
-  ratios = top[bottom > 0] / bottom[bottom > 0]
-  if resamples - len(ratios) > resamples * (1 - level) / 2:
+  ratios = np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.copysign(np.inf, top))
+  with np.errstate(invalid="ignore"):  # a bound among the infinite ones interpolates to NaN
+    low, high = np.percentile(ratios, [50 * (1 - level), 50 * (1 + level)])
+  if not (np.isfinite(low) and np.isfinite(high)):
     return math.nan, math.nan
-  low, high = np.percentile(ratios, [50 * (1 - level), 50 * (1 + level)])
   return float(low), float(high)
 
 
