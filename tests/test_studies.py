@@ -75,6 +75,11 @@ def test_claim_verdict():
   # one non-finite seed is left out, as in the table's mean and interval (it once made the verdict
   # "no finite returns" beside a finite mean)
   assert claim_verdict(np.array([10.0, np.nan, 11.0, 12.0]), b) == "holds"
+  # One finite seed has no interval: nothing was tested (it once read "intervals overlap")
+  assert claim_verdict(np.array([2000.0]), np.array([100.0])).startswith("untested (fewer than 2 finite seeds")
+  assert claim_verdict(np.array([2000.0, np.nan]), b) == (
+    "untested (fewer than 2 finite seeds, no interval; means in the claimed order)")
+  assert claim_verdict(np.array([100.0]), np.array([2000.0]), at_least=True).endswith("means in the other order)")
 
 
 def test_transfer(tmp_path):

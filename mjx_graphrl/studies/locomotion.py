@@ -97,6 +97,9 @@ def claim_verdict(winner: np.ndarray, loser: np.ndarray, at_least: bool = False)
   wm, lm = float(common.mean_ci(winner)[0]), float(common.mean_ci(loser)[0])
   if not (np.isfinite(wm) and np.isfinite(lm)):
     return "no finite returns"
+  if min(int(np.isfinite(np.asarray(v, float)).sum()) for v in (winner, loser)) < 2:  # no interval to compare
+    order = "in the claimed order" if wm > lm else "in the other order"
+    return f"untested (fewer than 2 finite seeds, no interval; means {order})"
   if wm > lm and _separated(winner, loser):
     return "holds"
   if _separated(loser, winner):
@@ -147,7 +150,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     for p in policies:
       r = results["runs"][f"{env}/{p}"]
       ci = common.format_ci(r["final_mean"], r["final_low"], r["final_high"])
-      rows.append([key, env, p, len(r["returns"][-1]), ci, f"{r['final_length']:.0f}", f"{r['above_healthy']:.3g}"])
+      seeds = int(np.isfinite(np.asarray(r["returns"][-1], float)).sum())  # those the mean and interval use
+      rows.append([key, env, p, seeds, ci, f"{r['final_length']:.0f}", f"{r['above_healthy']:.3g}"])
   common.save(fig, out / "locomotion.png")
   for key in s.experiments:  # one figure per experiment as well, as the seed's
     title, env, policies = EXPERIMENTS[key]
