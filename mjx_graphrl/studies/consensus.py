@@ -4,7 +4,7 @@ trained on N = 6 robots by DAgger, by behavioural cloning and by PPO (reward = -
   1. disagreement vs time for the expert and every learned controller on complete, cycle, line and
      weak graphs at the training size (seed 000's figure);
   2. generalization: the same parameters on N in {20, 50, 100} and on random and disk graphs, with the
-     consensus time (disagreement below `consensus_eps` x its start) relative to the expert's on the
+     consensus time (from when disagreement stays below `consensus_eps` x its start) relative to the expert's on the
      same initial positions and graphs; target: within 1.5x the expert on unseen N = 100 graphs;
   3. BC vs DAgger and imitation vs PPO side by side in every row.
 Seeds are trained at once (`jax.vmap` over the imitation `train` chunks; `algo.num_seeds` for PPO);
