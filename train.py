@@ -98,10 +98,15 @@ def main() -> None:
   @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base=None)
   def run(cfg) -> None:
     from hydra.core.hydra_config import HydraConfig
+    from omegaconf.errors import OmegaConfBaseException
 
     from mjx_graphrl.errors import ConfigError
 
-    raw = OmegaConf.to_container(cfg, resolve=True)
+    try:
+      raw = OmegaConf.to_container(cfg, resolve=True)
+    except OmegaConfBaseException as e:  # ${oc.env:UNSET} or ${no.such.key}: one line, not a traceback
+      print(f"error: cannot resolve the config: {str(e).splitlines()[0]}", file=sys.stderr)
+      sys.exit(2)
     preset = HydraConfig.get().runtime.choices.get("algo")  # the algo/ file: ppo or ppo_thesis
     try:
       launch(raw, OmegaConf.to_yaml(cfg, resolve=True), preset)  # as run: interpolations resolved
@@ -253,6 +258,14 @@ def check_fresh_run_dir(run_dir: Path, algo_name: str) -> None:
                       "or choose another run_dir")
 
 
+def _same(a, b) -> bool:
+  """Whether a saved setting and the current one are the same value (as text, or as numbers)."""
+  if str(a) == str(b):
+    return True
+  numbers = [x for x in (a, b) if isinstance(x, (int, float)) and not isinstance(x, bool)]
+  return len(numbers) == 2 and float(a) == float(b)
+
+
 def check_resume(run: Path, raw: dict) -> None:
   """A resumed run must have the settings it was trained with (else its checkpoint would not fit,
   or would train something else): compare with the run's config.yaml, before anything is written."""
@@ -271,9 +284,10 @@ def check_resume(run: Path, raw: dict) -> None:
     raise ConfigError(f"resume: cannot read {saved_path}: {str(e).splitlines()[0]}") from e
   now = _flat(raw)
   # Keys in both only: a run saved before an option existed (or after one was dropped) still resumes.
-  # Equal as text is equal too: a seed from ${oc.env:...} is saved as '3' and checked here as 3.
+  # Equal as text is equal too: a seed from ${oc.env:...} is saved as '3' and checked here as 3; and
+  # equal as numbers: algo.num_envs=8.0 (which the configs take as 8) or total_timesteps=1e6 saved.
   diffs = [k for k in sorted(set(saved) & set(now), key=lambda k: (not k.endswith(".name"), k))  # names first
-           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and str(saved[k]) != str(now[k])]
+           if not any(k == f or k.startswith(f + ".") for f in RESUME_FREE) and not _same(saved[k], now[k])]
   if diffs:
     shown = ", ".join(f"{k}: {saved[k]!r} there, {now[k]!r} here" for k in diffs[:3])
     more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""

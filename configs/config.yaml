@@ -31,6 +31,9 @@ distributed:
 hydra:
   run:
     dir: .
+  sweep:  # -m: Hydra's multirun.yaml (the sweep's overrides) goes beside the runs; each job's run_dir is its own
+    dir: runs/multirun-${now:%Y%m%d-%H%M%S}
+    subdir: .
   output_subdir: null
   job:
     chdir: false

@@ -91,6 +91,9 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   # A key added that nothing reads would be ignored without a word.
   ("+foo=1", "error: unknown config key(s) of the top level: foo; valid: env, policy, algo, seed,"),
   ("+distributed.port=1", "error: unknown config key(s) of distributed: port; valid: enabled,"),
+  # An interpolation that cannot resolve (an unset variable, a missing key) was OmegaConf's traceback.
+  ("seed=${oc.env:MJX_GRAPHRL_UNSET_VARIABLE}", "error: cannot resolve the config: "),
+  ("algo.num_iterations=${algo.nope}", "error: cannot resolve the config: "),
 ])
 def test_bad_values_exit_2_with_one_line_before_compiling(arg, expected):
   result = train(*arg.split(), timeout=120)
@@ -169,6 +172,11 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   result = train("env=legged6", "policy=mlp", "algo.total_timesteps=20000000", "algo.unroll_bptt=false",
                  f"resume={run}", timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
+  # A number saved as 4096.0 (algo.num_envs=4096.0 trains as 4096) is the 4096 given now.
+  assert "  num_envs: 4096\n" in job.stdout
+  (run / "config.yaml").write_text(job.stdout.replace("  num_envs: 4096\n", "  num_envs: 4096.0\n"))
+  result = train("env=legged6", "policy=mlp", "algo.num_envs=4096", f"resume={run}", timeout=120)
+  assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
 
 
 def test_the_replay_switches_are_free_to_change_on_resume():
@@ -229,6 +237,16 @@ def test_the_override_check_leaves_sweeps_and_hydra_flags_to_hydra():
   with pytest.raises(SystemExit) as e:
     train_py.check_overrides(["seed=1,2"])  # without a sweep mode this is Hydra's error, as one line
   assert e.value.code == 2
+
+
+def test_a_sweep_writes_only_its_multirun_yaml_under_runs(tmp_path):
+  """`-m` once made ./multirun/<date>/<time>/ wherever it ran (a checkout, say); Hydra's record of the
+  sweep now goes beside the runs, and nothing else (each job's run_dir is its own)."""
+  result = train("-m", "env=consensus", "algo.num_iterations=0", f"run_dir={tmp_path / 'run'}", cwd=tmp_path,
+                 timeout=120)
+  assert result.returncode != 0 and "num_iterations must be an integer >= 1" in result.stderr, result.stderr
+  written = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+  assert len(written) == 1 and re.fullmatch(r"runs/multirun-\d{8}-\d{6}/multirun\.yaml", written[0]), written
 
 
 def test_default_run_dirs_tell_the_ppo_presets_and_imitation_modes_apart(tmp_path, monkeypatch):
