@@ -96,6 +96,9 @@ def test_ppo_benchmark_rejects_a_bad_policy_setting_before_anything_compiles(cap
     main(["--parts", "breakdown", "--policies", "recgcn", "--policy-set", "k=0"])
   assert e.value.code == 2 and "recgcn policy: k (the Chebyshev filter size K) must be an integer >= 1" in (
     capsys.readouterr().err)
+  with pytest.raises(SystemExit) as e:  # precision is the runs' own (it was make_policy's TypeError)
+    main(["--parts", "policies", "--policies", "recgcn", "--policy-set", "precision=tf32"])
+  assert e.value.code == 2 and "precision is set by --recgcn-precisions" in capsys.readouterr().err
   with pytest.raises(SystemExit) as e:  # a budget below one update, too
     main(["--parts", "policies", "--policies", "mlp", "--legged-steps", "100"])
   assert e.value.code == 2 and "is less than one update" in capsys.readouterr().err

@@ -15,8 +15,9 @@ Parts (choose with --parts):
   breakdown where a legged18 update's time goes, per --policies run: the steady time of one update at
            the policies part's settings (E = 4 epochs) and at E = 1 gives the rollout (physics, policy
            forward, GAE) and the learner's time per epoch: T(E) = rollout + E * epoch.
---policy-set KEY=VALUE overrides the legged18 policies' settings (parts policies and breakdown), e.g.
-`--policy-set separate_critic=false` to time recgcn with one tower; --ppo-set KEY=VALUE their PPO
+--policy-set KEY=VALUE overrides the legged18 policies' settings (parts policies and breakdown; every
+policy of --policies must have the option), e.g. `--policies recgcn --policy-set separate_critic=false`
+to time recgcn with one tower (precision is --recgcn-precisions'); --ppo-set KEY=VALUE their PPO
 settings, e.g. `--ppo-set num_minibatches=8` (4x larger minibatches: does the learner's time follow
 its FLOPs, or the number of steps?).
 Steady rates exclude the first `--warmup-chunks` chunks (GPUs here run the first tens of jitted calls
@@ -201,7 +202,8 @@ def main(argv: list[str]) -> int:
   parser.add_argument("--recgcn-precisions", nargs="+", default=["float32"], choices=list(PRECISIONS),
                       help="parts policies and breakdown: one recgcn run per policy.precision")
   parser.add_argument("--policy-set", nargs="+", default=[], metavar="KEY=VALUE",
-                      help="legged18 policy settings (parts policies and breakdown), e.g. separate_critic=false")
+                      help="legged18 policy settings (parts policies and breakdown), e.g. with --policies recgcn: "
+                           "separate_critic=false")
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="legged18 PPO settings (parts policies and breakdown), e.g. num_minibatches=8")
   parser.add_argument("--seed-counts", type=positive_int, nargs="+", default=[1, 16], help="default: 1 16")
@@ -222,6 +224,8 @@ def main(argv: list[str]) -> int:
   legged18 = make_env("legged18") if {"policies", "breakdown"} & set(args.parts) else None
   try:  # a bad --policy-set, --ppo-set or budget fails here, before anything compiles
     policy_set = parse_assignments(args.policy_set, "--policy-set")
+    if "precision" in policy_set:  # the runs set it (recgcn's from --recgcn-precisions): not a TypeError later
+      raise ConfigError("--policy-set: precision is set by --recgcn-precisions (recgcn; the others run in float32)")
     ppo_set = parse_assignments(args.ppo_set, "--ppo-set")
     for key, flag in (("num_envs", "--num-envs"), ("total_timesteps", "--legged-steps")):
       if key in ppo_set:
