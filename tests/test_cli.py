@@ -112,6 +112,15 @@ def test_a_warning_is_one_line_like_an_error():
     "minibatches"], result.stderr
 
 
+def test_the_other_commands_print_warnings_as_one_line_too():
+  """render, benchmarks and studies run through interrupt.run_command (render's precision warning was
+  Python's two lines: file:line and the source line)."""
+  script = ("import warnings; from mjx_graphrl.interrupt import run_command; "
+            "run_command(lambda: warnings.warn('policy precision applies on GPUs only') or 0)")
+  result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=False)
+  assert result.returncode == 0 and result.stderr == "warning: policy precision applies on GPUs only\n", result.stderr
+
+
 def test_a_run_dir_that_holds_a_run_is_refused_without_resume(tmp_path):
   """A new run there pruned the old run's checkpoints with its own, and render/resume then failed in orbax."""
   run = tmp_path / "run"
