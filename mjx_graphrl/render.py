@@ -384,6 +384,7 @@ def swarm_frames(positions: np.ndarray, adjacency: np.ndarray, times: np.ndarray
 def video_suffix(path: str | Path) -> str:
   """The video format of `path` (.gif or .mp4, lower case); ConfigError for any other."""
   suffix = Path(path).suffix
+  check(not Path(path).is_dir(), f"render: --out {path} is a directory; give a file such as {Path(path) / 'walk.gif'}")
   check(suffix.lower() in VIDEO_SUFFIXES,
         f"render: unknown video format '{suffix}'; valid choices: {', '.join(VIDEO_SUFFIXES)}")
   return suffix.lower()

@@ -100,6 +100,9 @@ def test_bad_input_is_one_line(tmp_path, capsys):
   result = cli("--untrained", "--env", "consensus", "--out", str(tmp_path / "x.avi"), timeout=120)
   assert result.returncode == 2 and result.stderr.strip() == (
     "error: render: unknown video format '.avi'; valid choices: .gif, .mp4")
+  result = cli("--untrained", "--env", "consensus", "--out", str(tmp_path), timeout=120)  # not "format ''"
+  assert result.returncode == 2 and result.stderr.strip() == (
+    f"error: render: --out {tmp_path} is a directory; give a file such as {tmp_path / 'walk.gif'}")
   result = cli(str(tmp_path), "--out", str(tmp_path / "x.gif"), timeout=120)
   assert result.returncode == 2 and "config.yaml not found" in result.stderr
   # A run directory with the flags of an untrained policy is refused, not half-ignored (in process:
