@@ -354,6 +354,7 @@ def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, m
   heights = sorted(round(c.get_height(), 6) for bars in ax.containers if hasattr(bars, "patches")
                    for c in bars.patches)
   assert heights == [1.2] * (2 * len(study.METHODS) - 1)
+  assert ax.get_yscale() == "log" and ax.get_ylim()[0] == pytest.approx(0.01)  # ratios far apart stay readable
   assert [t.get_text() for t in ax.texts] == ["neither reached", "neither reached",  # dagger's, bc's
                                               "none reached", "expert never reached"]  # ppo's
 

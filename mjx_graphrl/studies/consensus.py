@@ -277,20 +277,29 @@ def untimed_label(cell: dict, method: str) -> str:
 
 
 def plot_generalization(results: dict, path: Path) -> None:
-  """Bars of each method's consensus time / the expert's per cell, with their intervals; a cell where
-  no episode was timed gets no bar (not a zero-height one, which would read as the best ratio)."""
+  """Bars of each method's consensus time / the expert's per cell, with their intervals, on a log axis
+  (ratios from 0.05 to 40 sit side by side: on a linear one a 24x [-278, 326] flattened every bar near
+  1); an interval reaching 0 or below is drawn down to the axis' bottom. A cell where no episode was
+  timed gets no bar (not a zero-height one, which would read as the best ratio)."""
   cells = results["cells"]
   fig, (ax,) = common.figure(1, size=(max(5.0, 0.9 * len(cells)), 3.6))
   x = np.arange(len(cells))
+  ratios = {m: tuple(np.array([np.nan if c[m][key] is None else c[m][key] for c in cells], np.float64)
+                     for key in ("ratio", "ratio_low", "ratio_high"))  # None: a NaN read back from results.json
+            for m in METHODS}
+  positive = [r for mean, _, _ in ratios.values() for r in mean if np.isfinite(r) and r > 0]
+  bottom = min([0.01, 0.5 * min(positive)] if positive else [0.01])
   for i, m in enumerate(METHODS):
-    mean, low, high = (np.array([np.nan if c[m][key] is None else c[m][key] for c in cells], np.float64)
-                       for key in ("ratio", "ratio_low", "ratio_high"))  # None: a NaN read back from results.json
-    err = np.stack([mean - low, high - mean])
+    mean, low, high = ratios[m]
+    err = np.stack([mean - np.maximum(low, bottom), high - mean])
     at = x + (i - 1) * 0.27
     timed = np.isfinite(mean)
     ax.bar(at[timed], mean[timed], 0.27, yerr=np.nan_to_num(err[:, timed]), capsize=2, color=f"C{i}", label=m)
     for xi, c in zip(at[~timed], [c for c, t in zip(cells, timed) if not t]):
-      ax.text(xi, 0.05, untimed_label(c, m), rotation=90, fontsize=5, color=f"C{i}", ha="center", va="bottom")
+      ax.text(xi, 2 * bottom, untimed_label(c, m), rotation=90, fontsize=5, color=f"C{i}", ha="center",
+              va="bottom")
+  ax.set_yscale("log")
+  ax.set_ylim(bottom=bottom)
   ax.axhline(1.0, color="k", lw=0.8)
   ax.axhline(TARGET_RATIO, color="r", lw=0.8, ls="--", label=f"{TARGET_RATIO}x expert")
   ax.set_xticks(x, [f"{c['topology']}\nN={c['N']}" for c in cells], fontsize=7)
