@@ -34,6 +34,8 @@ algo:
   num_seeds: 5
   num_evals: 20
   eval_envs: 128
+  remat: false
+  unroll_bptt: true
 seed: 0
 resume: null
 run_dir: null
