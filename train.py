@@ -87,13 +87,12 @@ def _unknown_key(config, key: str) -> str | None:
 
 
 def main() -> None:
-  import warnings
-
   import hydra
   from omegaconf import OmegaConf
 
-  # A command line's warnings as one line each, like its errors (not Python's file:line and source echo).
-  warnings.formatwarning = lambda message, category, filename, lineno, line=None: f"warning: {message}\n"
+  from mjx_graphrl.interrupt import one_line_warnings
+
+  one_line_warnings()
 
   @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base=None)
   def run(cfg) -> None:

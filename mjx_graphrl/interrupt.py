@@ -82,13 +82,18 @@ def redeliver_swallowed_ctrl_c() -> None:
   sys.unraisablehook = hook
 
 
-def run_command(main, *args) -> None:
-  """The `if __name__ == "__main__":` of a command-line tool whose `main(*args)` returns its exit code,
-  130 once Ctrl-C stopped it with what it keeps already written: that exit skips the teardown. Its
-  warnings print as one line each, like its errors and train.py's (not Python's file:line and source)."""
+def one_line_warnings() -> None:
+  """A command line's warnings as one line each, like its errors (not Python's file:line and source echo)."""
   import warnings
 
   warnings.formatwarning = lambda message, category, filename, lineno, line=None: f"warning: {message}\n"
+
+
+def run_command(main, *args) -> None:
+  """The `if __name__ == "__main__":` of a command-line tool whose `main(*args)` returns its exit code,
+  130 once Ctrl-C stopped it with what it keeps already written: that exit skips the teardown. Its
+  warnings print as one line each (one_line_warnings), as train.py's do."""
+  one_line_warnings()
   redeliver_swallowed_ctrl_c()
   code = main(*args)
   if code == 130:
