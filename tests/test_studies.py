@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, cpu_subprocess_env
 
-from mjx_graphrl.studies.locomotion import claim_verdict
+from mjx_graphrl.studies.locomotion import claim_verdict, decline_verdict, with_decline
 
 
 def study(name, tmp_path, files, timeout=600):
@@ -57,6 +57,30 @@ def test_locomotion(tmp_path):
   assert verdicts["fig5_1"] == "experiment not run"
   assert verdicts["fig5_3"] == claim_verdict(np.array(res["runs"]["legged6/mlp"]["returns"])[-1],
                                              np.array(res["runs"]["legged6/recgcn"]["returns"])[-1])
+
+
+def test_decline_verdict():
+  steps = np.array([100, 200, 300])
+  rising = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])  # evaluations x seeds
+  assert decline_verdict(steps, rising) == (False, "its last evaluation is its best, 8")
+  falling = np.array([[1.0, 2.0, 3.0], [9.0, 10.0, 11.0], [4.0, 5.0, 6.5]])  # every seed falls by 4.5-5
+  fell, seen = decline_verdict(steps, falling)
+  assert fell and seen.startswith("10 at 200 env steps, 5 at the last evaluation; change per seed -5 [")
+  # the mean falls, but one seed rises: the interval of the change per seed takes in 0
+  mixed = np.array([[1.0, 2.0, 3.0], [9.0, 10.0, 11.0], [2.0, 3.0, 20.0]])
+  fell, seen = decline_verdict(steps, mixed)
+  assert fell is False and seen.startswith("a fall within the seeds' spread: 10 at 200 env steps")
+  # a seed NaN at the last evaluation is left out of the means and of the change
+  falling[-1, 0] = np.nan
+  assert decline_verdict(steps, falling)[0]
+  assert decline_verdict(steps[:1], rising[:1])[0] is None
+  assert decline_verdict(steps, np.full((3, 2), np.nan))[0] is None
+  # Fig. 5.5's claim needs the fall: a tie at the end without it is not support
+  tie = "consistent (a tie: intervals overlap, means in the other order)"
+  assert with_decline(tie, "mlp", False, "its last evaluation is its best, 8") == (
+    f"not supported: mlp does not decline (its last evaluation is its best, 8); final returns: {tie}")
+  assert with_decline("holds", "mlp", True, "10 at 200 env steps") == "holds; mlp declines: 10 at 200 env steps"
+  assert with_decline("holds", "mlp", None, "fewer than 2").startswith("untested: mlp has fewer than 2")
 
 
 def test_claim_verdict():

@@ -8,7 +8,10 @@ with its interval. The table then says, for each of the seed's claims, whether i
 significant" where the means order as claimed but the intervals overlap, is "not supported" where they
 order the other way but overlap, and does not hold only where the reverse order is significant. A claim
 "A >= B" (A does as well as B) is only refuted by the reverse order being significant; where the
-intervals overlap it is "consistent" (a tie), whichever way the means order. Non-overlap of two 95%
+intervals overlap it is "consistent" (a tie), whichever way the means order. Fig. 5.5's claim also says
+that the FNN declines: that part holds only where its last evaluation is below its best earlier one for
+the seeds together (a 95% Student-t interval of the per-seed change wholly below 0); where it does not,
+the claim is "not supported" whatever the final order. Non-overlap of two 95%
 intervals is stricter than a 5% two-sample test, so "not significant" is the usual verdict for "beats"
 at a few seeds. Episode lengths and the return above the healthy bonus tell a creature that walks from
 one that only stands.
@@ -17,6 +20,7 @@ one that only stands.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,16 +38,19 @@ EXPERIMENTS = {
   "fig5_5": ("FNN vs RecGCN, legged18 (Fig. 5.5)", "legged18", ("mlp", "recgcn")),
   "fig5_6": ("FNN vs RecGCN, legged6_multijoint (Fig. 5.6)", "legged6_multijoint", ("mlp", "recgcn")),
 }
-# The seed's claims: (experiment, winner, loser, at_least, what the seed says); at_least: the claim is
-# "winner >= loser" (does as well), not "winner beats loser".
+# The seed's claims: (experiment, winner, loser, at_least, declines, what the seed says); at_least: the
+# claim is "winner >= loser" (does as well), not "winner beats loser"; declines: a policy whose return
+# the seed says falls over training (None: no such part).
 CLAIMS = (
-  ("fig5_1", "recgcn", "gcn", False, "RecGCN beats GCN at 6 legs"),
-  ("fig5_3", "mlp", "recgcn", False, "the FNN beats RecGCN at 6 legs"),
-  ("fig5_4", "mlp", "recgcn", False, "the FNN beats RecGCN at 10 legs"),
-  ("fig5_5", "recgcn", "mlp", True, "at 18 legs the FNN declines while RecGCN holds (RecGCN >= FNN)"),
+  ("fig5_1", "recgcn", "gcn", False, None, "RecGCN beats GCN at 6 legs"),
+  ("fig5_3", "mlp", "recgcn", False, None, "the FNN beats RecGCN at 6 legs"),
+  ("fig5_4", "mlp", "recgcn", False, None, "the FNN beats RecGCN at 10 legs"),
+  ("fig5_5", "recgcn", "mlp", True, "mlp",
+   "at 18 legs the FNN declines while RecGCN holds (the FNN's return falls; RecGCN >= FNN)"),
   # Its discussion (chapter VI): "the FNN has effectively leveraged the capabilities of RecGCN", read as
   # "matched or beat it".
-  ("fig5_6", "mlp", "recgcn", True, "on the multi-joint creature the FNN does as well as RecGCN (FNN >= RecGCN)"),
+  ("fig5_6", "mlp", "recgcn", True, None,
+   "on the multi-joint creature the FNN does as well as RecGCN (FNN >= RecGCN)"),
 )
 
 
@@ -112,6 +119,38 @@ def claim_verdict(winner: np.ndarray, loser: np.ndarray, at_least: bool = False)
   return "not supported (means in the other order; intervals overlap)"
 
 
+def decline_verdict(steps, returns) -> tuple[bool | None, str]:
+  """Whether a return curve (env steps [E], returns evaluations x seeds [E, S]) declines: its last
+  evaluation below its best earlier one (by the mean over seeds), the 95% Student-t interval of that
+  change per seed wholly below 0. Returns (declines, what was seen); declines is None where there is
+  nothing to compare (fewer than 2 evaluations with a finite mean)."""
+  x = np.asarray(returns, np.float64)
+  with np.errstate(invalid="ignore"), warnings.catch_warnings():
+    warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN evaluation has a NaN mean
+    means = np.nanmean(np.where(np.isfinite(x), x, np.nan), axis=1)
+  if x.shape[0] < 2 or not np.isfinite(means[-1]) or not np.isfinite(means[:-1]).any():
+    return None, "fewer than 2 evaluations with finite returns"
+  best = int(np.nanargmax(means[:-1]))
+  if means[-1] >= means[best]:
+    return False, f"its last evaluation is its best, {means[-1]:,.0f}"
+  change, low, high = common.mean_ci(x[-1] - x[best])
+  seen = (f"{means[best]:,.0f} at {steps[best]:,} env steps, {means[-1]:,.0f} at the last evaluation; "
+          f"change per seed {change:,.0f} [{low:,.0f}, {high:,.0f}]")
+  if np.isfinite(high) and high < 0:
+    return True, seen
+  return False, f"a fall within the seeds' spread: {seen}"
+
+
+def with_decline(verdict: str, policy: str, fell: bool | None, seen: str) -> str:
+  """A claim's verdict on final returns (claim_verdict) joined with its "`policy` declines" part
+  (decline_verdict's (fell, seen)): without the fall the claim is not supported, whatever the order."""
+  if fell is None:
+    return f"untested: {policy} has {seen}; final returns: {verdict}"
+  if fell:
+    return f"{verdict}; {policy} declines: {seen}"
+  return f"not supported: {policy} does not decline ({seen}); final returns: {verdict}"
+
+
 def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int | None = None, seed: int = 0,
         ppo_set: dict | None = None, experiments: tuple[str, ...] | None = None) -> dict:
   """Train every run, then write locomotion.md, results.json and a figure per experiment under
@@ -160,12 +199,14 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
     common.save(f, out / f"{key}.png")
 
   claim_rows = []
-  for key, winner, loser, at_least, text in CLAIMS:
+  for key, winner, loser, at_least, declines, text in CLAIMS:
     if key not in s.experiments:
       verdict = "experiment not run"
     else:
       env = EXPERIMENTS[key][1]
       verdict = claim_verdict(curves[(env, winner)][1][-1], curves[(env, loser)][1][-1], at_least)
+      if declines is not None:  # the claim holds only with the fall it names
+        verdict = with_decline(verdict, declines, *decline_verdict(*curves[(env, declines)]))
     results["claims"].append({"experiment": key, "claim": text, "verdict": verdict})
     claim_rows.append([key, text, verdict])
   budget = f"{s.algo.num_updates * s.algo.steps_per_update:,} env steps per seed, {s.algo.num_seeds} seeds"
