@@ -2,6 +2,7 @@
 output path; the command-line tools' argument types and parser, whose errors are one line too."""
 
 import argparse
+import math
 
 
 class ConfigError(ValueError):
@@ -31,11 +32,18 @@ def check_output_path(path, what: str, directory: bool = False) -> None:
 
 
 def positive_int(text: str) -> int:
-  """argparse type: a whole number >= 1 (batch sizes, steps, calls), refused with argparse's message."""
+  """argparse type: a whole number >= 1 (batch sizes, steps, calls), refused with argparse's message.
+  Written as train.py's overrides may be: 10000000, 10_000_000 or 1e7 (a float only where whole)."""
   try:
     value = int(text)
   except ValueError:
-    raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    try:
+      number = float(text)
+    except ValueError:
+      number = float("nan")
+    if not (math.isfinite(number) and number.is_integer()):
+      raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    value = int(number)
   if value < 1:
     raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
   return value

@@ -499,3 +499,22 @@ def test_eval_curve_keeps_an_evaluation_where_one_seed_is_not_finite(tmp_path):
   np.testing.assert_array_equal(returns[0], [2.0, 4.0])
   assert np.isnan(returns[1, 0]) and returns[1, 1] == 6.0
   assert mean_ci(returns, axis=1)[0][1] == 6.0
+
+
+def test_step_and_seed_counts_are_read_as_train_py_reads_them(capsys):
+  """--timesteps 1e7 is what `algo.total_timesteps=1e7` is to train.py (it was refused); a count that
+  is not whole, or < 1, is a one-line error (exit 2) before anything is built."""
+  import argparse
+
+  from mjx_graphrl.errors import positive_int
+  from mjx_graphrl.studies.__main__ import main
+
+  assert positive_int("1e7") == positive_int("10_000_000") == positive_int("10000000") == 10_000_000
+  for bad in ("1.5", "2.5e0", "nan", "inf", "ten", "0", "-3", "0e5"):
+    with pytest.raises(argparse.ArgumentTypeError, match="expected a whole number >= 1"):
+      positive_int(bad)
+  for flag, value in (("--timesteps", "12.5"), ("--seeds", "0")):
+    with pytest.raises(SystemExit) as e:
+      main(["consensus", flag, value])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith(f"error: argument {flag}: expected a whole number >= 1")

@@ -8,7 +8,7 @@ import importlib
 import sys
 
 from mjx_graphrl.config import parse_assignments
-from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
+from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path, positive_int
 from mjx_graphrl.interrupt import run_command
 from mjx_graphrl.studies import SCALES, STUDIES
 
@@ -27,8 +27,9 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--scale", default="small",
                       help="small (CPU, minutes; the default) or full (GPU, the issue's budget)")
   parser.add_argument("--out", default="results", help="results directory; the study writes <out>/<name>/")
-  parser.add_argument("--seeds", type=int, default=None, help="override the scale's number of seeds")
-  parser.add_argument("--timesteps", type=int, default=None, help="override the scale's PPO env steps per run")
+  parser.add_argument("--seeds", type=positive_int, default=None, help="override the scale's number of seeds")
+  parser.add_argument("--timesteps", type=positive_int, default=None,
+                      help="override the scale's PPO env steps per run (e.g. 10000000 or 1e7)")
   parser.add_argument("--seed", type=int, default=0, help="first seed")
   parser.add_argument("--ppo-set", nargs="+", default=[], metavar="KEY=VALUE",
                       help="override the scale's PPO settings, e.g. num_envs=128 eval_envs=16 num_evals=10")
@@ -47,10 +48,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.scale not in SCALES:
       raise ConfigError(f"unknown scale '{args.scale}'; valid choices: {', '.join(SCALES)}")
     check_output_path(args.out, "--out", directory=True)
-    for name in ("seeds", "timesteps"):
-      value = getattr(args, name)
-      if value is not None and value < 1:
-        raise ConfigError(f"--{name} must be >= 1, got {value}")
     extra = {"ppo_set": parse_assignments(args.ppo_set, "--ppo-set")} if args.ppo_set else {}
     for flag, study in ONE_STUDY_FLAGS.items():
       if getattr(args, flag) is None:
