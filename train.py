@@ -216,8 +216,9 @@ def interrupted_line(run_dir: Path, algo_name: str) -> str:
   from mjx_graphrl import checkpoint
 
   latest = checkpoint.latest(run_dir / "checkpoints")
-  if latest is None:
-    return f"interrupted before the first checkpoint: nothing to resume in {run_dir}"
+  if latest is None:  # (imitation does not resume: say what is there, not what is not to resume)
+    missing = "to resume" if algo_name == "ppo" else "saved"
+    return f"interrupted before the first checkpoint: nothing {missing} in {run_dir}"
   resume = f"; add resume={run_dir} to the same overrides to continue from it" if algo_name == "ppo" else ""
   return f"interrupted: the last checkpoint, {latest}, is kept{resume}"
 
@@ -299,8 +300,12 @@ def check_resume(run: Path, raw: dict) -> None:
 
 
 if __name__ == "__main__":
-  check_group_choices(sys.argv[1:])
-  check_overrides(sys.argv[1:])
-  from mjx_graphrl.interrupt import redeliver_swallowed_ctrl_c
-  redeliver_swallowed_ctrl_c()  # a Ctrl-C inside jax's garbage-collector callback still stops the run
-  main()
+  try:
+    check_group_choices(sys.argv[1:])
+    check_overrides(sys.argv[1:])
+    from mjx_graphrl.interrupt import redeliver_swallowed_ctrl_c
+    redeliver_swallowed_ctrl_c()  # a Ctrl-C inside jax's garbage-collector callback still stops the run
+    main()
+  except KeyboardInterrupt:  # Ctrl-C while Hydra, JAX or the env still load (main answers it from then on)
+    print("interrupted before training started: nothing was trained", file=sys.stderr)
+    sys.exit(130)

@@ -314,6 +314,24 @@ def test_ctrl_c_in_the_final_evaluation_is_one_line_and_exit_130(tmp_path):
   assert not (run_dir / "eval.md").exists()
 
 
+def test_ctrl_c_while_train_py_still_imports_is_one_line_and_exit_130(tmp_path):
+  """SIGINT half a second in, while Python imports Hydra and JAX (seconds, before main's own Ctrl-C
+  handling): one line and exit 130, not a KeyboardInterrupt traceback from inside an import."""
+  import signal
+  import time
+
+  from conftest import cpu_subprocess_env
+
+  proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / 'run'}"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                          env=cpu_subprocess_env())
+  time.sleep(0.5)
+  proc.send_signal(signal.SIGINT)
+  _, err = proc.communicate(timeout=60)
+  assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
+  assert err.strip().splitlines()[-1] == "interrupted before training started: nothing was trained"
+
+
 def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monkeypatch, capsys):
   """In process, with the trainer replaced by a Ctrl-C at its start: the PPO line without a checkpoint,
   and with one (then it says how to resume)."""
@@ -348,6 +366,9 @@ def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monk
   assert lines == [f"interrupted before the first checkpoint: nothing to resume in {run_dir}",
                    f"interrupted: the last checkpoint, {run_dir}/checkpoints/3, is kept; add resume={run_dir} "
                    "to the same overrides to continue from it"]
+  # imitation does not resume: it says nothing was saved, not that there is nothing to resume
+  assert train_py.interrupted_line(tmp_path / "bc", "imitation") == (
+    f"interrupted before the first checkpoint: nothing saved in {tmp_path / 'bc'}")
 
 
 def test_creatures_on_as_many_forced_cpu_devices_as_cores_are_refused_before_they_hang(tmp_path):
