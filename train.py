@@ -159,6 +159,12 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
   import jax
   # null is off, also where $JAX_COMPILATION_CACHE_DIR named a cache to jax at import
   cache = raw.get("compile_cache")
+  if cache:  # one that cannot be written is only a slower start: say so once (jax warned at every compile)
+    try:
+      check_output_path(cache, "compile_cache", directory=True)
+    except ConfigError as e:
+      print(f"note: {e}; compiling without a persistent cache (compile_cache=<dir> names another)", flush=True)
+      cache = None
   jax.config.update("jax_compilation_cache_dir", str(Path(cache).expanduser()) if cache else None)
   env = make_env(env_name, **env_cfg)
   policy = make_policy(policy_name, env, **policy_cfg)

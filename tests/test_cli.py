@@ -53,6 +53,19 @@ def test_compile_cache_null_is_off_also_under_the_environment_variable(tmp_path)
   assert not cache.exists() or not any(cache.iterdir())
 
 
+def test_a_compile_cache_that_cannot_be_written_is_one_note_and_the_run_goes_on(tmp_path):
+  """A cache is only a faster start: one that cannot be made (here under a file) is said once, and the
+  run trains without one (jax warned at every compile, 'Error reading persistent compilation cache')."""
+  a_file = tmp_path / "a_file"
+  a_file.write_text("")
+  result = train(*TINY, f"run_dir={tmp_path / 'run'}", f"compile_cache={a_file / 'cache'}",
+                 env={**os.environ, **CACHE_EVERY_COMPILE})
+  assert result.returncode == 0, result.stderr[-3000:]
+  assert (f"note: compile_cache: cannot write {a_file / 'cache'}: {a_file} is a file, not a directory; "
+          "compiling without a persistent cache") in result.stdout
+  assert "compilation cache" not in result.stderr and "done: 4 iterations" in result.stdout
+
+
 @pytest.mark.parametrize("arg,expected", [
   ("env=swarm", "error: unknown env 'swarm'; valid choices: ant, consensus, legged10, legged18, legged6"),
   ("policy=transformer", "error: unknown policy 'transformer'; valid choices: "),
