@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, cpu_subprocess_env
 
+from mjx_graphrl.studies import common
 from mjx_graphrl.studies.locomotion import claim_verdict, decline_verdict, with_decline
 
 
@@ -61,13 +62,13 @@ def test_locomotion(tmp_path):
 
 def test_decline_verdict():
   steps = np.array([100, 200, 300])
-  rising = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])  # evaluations x seeds
+  rising = np.array([[1.0, 2.0, 3.0, 4.0], [4.0, 5.0, 6.0, 7.0], [7.0, 8.0, 9.0, 10.0]])  # evaluations x seeds
   assert decline_verdict(steps, rising) == (False, "its last evaluation is its best, 8")
-  falling = np.array([[1.0, 2.0, 3.0], [9.0, 10.0, 11.0], [4.0, 5.0, 6.5]])  # every seed falls by 4.5-5
+  falling = np.array([[1.0, 2.0, 3.0, 4.0], [9.0, 10.0, 11.0, 12.0], [4.0, 5.0, 6.5, 7.0]])  # each seed -4.5..-5
   fell, seen = decline_verdict(steps, falling)
-  assert fell and seen.startswith("10 at 200 env steps, 5 at the last evaluation; change per seed -5 [")
+  assert fell and seen.startswith("10 at 200 env steps, 6 at the last evaluation; change per seed -5 [")
   # the mean falls, but one seed rises: the interval of the change per seed takes in 0
-  mixed = np.array([[1.0, 2.0, 3.0], [9.0, 10.0, 11.0], [2.0, 3.0, 20.0]])
+  mixed = np.array([[1.0, 2.0, 3.0, 4.0], [9.0, 10.0, 11.0, 12.0], [2.0, 3.0, 4.0, 30.0]])
   fell, seen = decline_verdict(steps, mixed)
   assert fell is False and seen.startswith("a fall within the seeds' spread: 10 at 200 env steps")
   # a seed NaN at the last evaluation is left out of the means and of the change
@@ -75,6 +76,14 @@ def test_decline_verdict():
   assert decline_verdict(steps, falling)[0]
   assert decline_verdict(steps[:1], rising[:1])[0] is None
   assert decline_verdict(steps, np.full((3, 2), np.nan))[0] is None
+  # The best of 9 earlier evaluations is picked from the data: a dip from it that an uncorrected 95%
+  # interval calls a fall ([-1.98, -0.02]) is not one after correcting for the 9 candidates (flat
+  # curves of 10 x 5 read as falling 11% of the time before, 2.4% after, by simulation).
+  last = np.array([0.0, 0.0, 0.0, 0.0, 0.0])
+  dip = np.vstack([np.full((8, 5), -5.0), last + np.array([1.0, 2.0, 0.0, 1.5, 0.5]), last])
+  assert common.mean_ci(dip[-1] - dip[-2])[2] < 0
+  fell, seen = decline_verdict(np.arange(10), dip)
+  assert fell is False and seen.startswith("a fall within the seeds' spread: 1 at 8 env steps")
   # Fig. 5.5's claim needs the fall: a tie at the end without it is not support
   tie = "consistent (a tie: intervals overlap, means in the other order)"
   assert with_decline(tie, "mlp", False, "its last evaluation is its best, 8") == (
@@ -360,7 +369,6 @@ def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():
 
 def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, monkeypatch):
   """A NaN ratio (no episode reached) used to be drawn as a zero-height bar, the best-looking ratio."""
-  from mjx_graphrl.studies import common
   from mjx_graphrl.studies import consensus as study
 
   figs = []
@@ -385,7 +393,6 @@ def test_generalization_bars_leave_out_cells_where_nothing_was_timed(tmp_path, m
 
 def test_the_imitation_loss_band_stays_above_the_lowest_seed(tmp_path, monkeypatch):
   """A t-interval below 0 was drawn down to 1e-12 on the log axis, reading as a vanished loss."""
-  from mjx_graphrl.studies import common
   from mjx_graphrl.studies import consensus as study
 
   figs = []

@@ -9,12 +9,12 @@ significant" where the means order as claimed but the intervals overlap, is "not
 order the other way but overlap, and does not hold only where the reverse order is significant. A claim
 "A >= B" (A does as well as B) is only refuted by the reverse order being significant; where the
 intervals overlap it is "consistent" (a tie), whichever way the means order. Fig. 5.5's claim also says
-that the FNN declines: that part holds only where its last evaluation is below its best earlier one for
-the seeds together (a 95% Student-t interval of the per-seed change wholly below 0); where it does not,
-the claim is "not supported" whatever the final order. Non-overlap of two 95%
-intervals is stricter than a 5% two-sample test, so "not significant" is the usual verdict for "beats"
-at a few seeds. Episode lengths and the return above the healthy bonus tell a creature that walks from
-one that only stands.
+that the FNN declines: that part holds only where its last evaluation is below an earlier one for the
+seeds together (a Student-t interval of the per-seed change wholly below 0, 95% Bonferroni-corrected
+over the earlier evaluations); where it does not, the claim is "not supported" whatever the final order.
+Non-overlap of two 95% intervals is stricter than a 5% two-sample test, so "not significant" is the
+usual verdict for "beats" at a few seeds. Episode lengths and the return above the healthy bonus tell a
+creature that walks from one that only stands.
 """
 
 from __future__ import annotations
@@ -121,9 +121,12 @@ def claim_verdict(winner: np.ndarray, loser: np.ndarray, at_least: bool = False)
 
 def decline_verdict(steps, returns) -> tuple[bool | None, str]:
   """Whether a return curve (env steps [E], returns evaluations x seeds [E, S]) declines: its last
-  evaluation below its best earlier one (by the mean over seeds), the 95% Student-t interval of that
-  change per seed wholly below 0. Returns (declines, what was seen); declines is None where there is
-  nothing to compare (fewer than 2 evaluations with a finite mean)."""
+  evaluation below an earlier one for the seeds together, the Student-t interval of the per-seed
+  change wholly below 0. The interval is 95% Bonferroni-corrected over the E - 1 earlier evaluations
+  (each at 1 - 0.05 / (E - 1)): testing the change from the best of them alone, picked from the same
+  data, read a flat curve of 10 evaluations x 5 seeds as falling 11% of the time, not 2.5%. Returns
+  (declines, what was seen); declines is None where there is nothing to compare (fewer than 2
+  evaluations with a finite mean)."""
   x = np.asarray(returns, np.float64)
   with np.errstate(invalid="ignore"), warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN evaluation has a NaN mean
@@ -133,10 +136,13 @@ def decline_verdict(steps, returns) -> tuple[bool | None, str]:
   best = int(np.nanargmax(means[:-1]))
   if means[-1] >= means[best]:
     return False, f"its last evaluation is its best, {means[-1]:,.0f}"
-  change, low, high = common.mean_ci(x[-1] - x[best])
-  seen = (f"{means[best]:,.0f} at {steps[best]:,} env steps, {means[-1]:,.0f} at the last evaluation; "
-          f"change per seed {change:,.0f} [{low:,.0f}, {high:,.0f}]")
-  if np.isfinite(high) and high < 0:
+  level = 1 - (1 - common.LEVEL) / (x.shape[0] - 1)
+  change, low, high = common.mean_ci(x[-1] - x[:-1], level=level)  # [E - 1] each
+  fell = np.isfinite(high) & (high < 0)
+  ref = int(np.argmin(np.where(np.isfinite(high), high, np.inf))) if fell.any() else best  # the surest fall
+  seen = (f"{means[ref]:,.0f} at {steps[ref]:,} env steps, {means[-1]:,.0f} at the last evaluation; "
+          f"change per seed {change[ref]:,.0f} [{low[ref]:,.0f}, {high[ref]:,.0f}]")
+  if fell.any():
     return True, seen
   return False, f"a fall within the seeds' spread: {seen}"
 
