@@ -330,30 +330,32 @@ def test_mean_ci_is_the_student_t_interval_of_the_mean_over_seeds():
   np.testing.assert_allclose([low, high], [2.0 - 6.313752 * 2.0, 2.0 + 6.313752 * 2.0], rtol=1e-6)
 
 
-def test_ratio_ci_brackets_the_ratio_of_means_and_needs_a_positive_denominator():
+def test_ratio_ci_is_fiellers_and_covers_its_level_at_a_few_seeds():
+  from scipy import stats
+
   from mjx_graphrl.studies.common import ratio_ci
 
   zero, scratch = np.array([90.0, 100.0, 110.0]), np.array([190.0, 200.0, 210.0])
   low, high = ratio_ci(zero, scratch)
-  assert 0.4 < low < 0.5 < high < 0.6  # the ratio of means is 0.5; resamples span 90/210 .. 110/190
-  assert ratio_ci(zero, scratch) == (low, high)  # seeded: the same interval each time
-  assert ratio_ci(zero, -scratch) == (pytest.approx(np.nan, nan_ok=True),) * 2  # no positive denominator
-  assert np.isnan(ratio_ci(zero[:1], scratch)[0])
-  # transfer's gcn legged6 -> legged10 at CPU size: one from-scratch seed of -46 gives 3.9% of resamples a
-  # mean <= 0, more than the 2.5% tail: no bounded 95% interval (it once read [82%, 305%])
+  assert low < 0.5 < high  # the ratio of means
+  # Fieller's bounds: the r where mean(zero) - r mean(scratch) is exactly t standard errors from 0
+  va, vb = zero.var(ddof=1) / 3, scratch.var(ddof=1) / 3
+  df = (va + 0.25 * vb) ** 2 / (va ** 2 / 2 + (0.25 * vb) ** 2 / 2)  # Welch's, at r = 0.5
+  t = stats.t.ppf(0.975, df)
+  for r in (low, high):
+    assert abs(100.0 - r * 200.0) == pytest.approx(t * np.sqrt(va + r * r * vb))
+  assert np.isnan(ratio_ci(zero, -scratch)).all()  # no positive denominator
+  assert np.isnan(ratio_ci(zero[:1], scratch)).all()  # one seed: no interval
+  # transfer's gcn legged6 -> legged10 at CPU size: a from-scratch seed of -46 leaves the denominator
+  # not significantly above 0, so the ratio is unbounded (a bootstrap once read [82%, 305%])
   assert np.isnan(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7])).all()
-  assert np.isfinite(ratio_ci([1101.0, 1206.0, 964.0], [1211.9, -46.3, 1251.7], level=0.9)).all()  # 5% tail
-  # Fewer than a tail of resamples without a positive denominator: they are the top of the distribution
-  # (unbounded ratios), not left out, so 2.5% of resamples lie above the upper bound, not 2.5% of the rest.
-  num, den = np.array([1.0, 1.2, 0.9, 1.1, 1.0]), np.array([0.9, -0.2, 0.8, 0.7, -0.1])
-  low, high = ratio_ci(num, den)
-  rng = np.random.default_rng(123)  # an independent bootstrap of the same two means
-  top = num[rng.integers(0, 5, (200_000, 5))].mean(1)
-  bottom = den[rng.integers(0, 5, (200_000, 5))].mean(1)
-  above = (bottom <= 0) | (top > high * np.where(bottom > 0, bottom, np.inf))
-  below = (bottom > 0) & (top < low * bottom)
-  assert 0.005 < (bottom <= 0).mean() < 0.025  # the case: some resamples unbounded, fewer than a tail
-  assert abs(above.mean() - 0.025) < 0.003 and abs(below.mean() - 0.025) < 0.003, (above.mean(), below.mean())
+  assert ratio_ci([2.0, 2.0], [4.0, 4.0]) == (0.5, 0.5)  # no spread: the point
+  # Coverage of the true ratio 0.9 at 5 seeds (zero-shot ~ N(900, 150), scratch ~ N(1000, 150)): the
+  # percentile bootstrap used before covered 88% of 1,000 such draws at "95%"
+  rng = np.random.default_rng(0)
+  hits = [lo <= 0.9 <= hi for lo, hi in (ratio_ci(rng.normal(900, 150, 5), rng.normal(1000, 150, 5))
+                                         for _ in range(500))]
+  assert 0.93 <= np.mean(hits) <= 0.99, np.mean(hits)
 
 
 def test_consensus_ratio_is_a_mean_of_per_episode_ratios_where_both_reached():

@@ -37,26 +37,34 @@ def mean_ci(values, axis: int = -1, level: float = LEVEL) -> tuple[np.ndarray, n
   return mean, mean - half, mean + half
 
 
-def ratio_ci(numerator, denominator, level: float = LEVEL, resamples: int = 10_000, seed: int = 0):
-  """Percentile bootstrap interval of mean(numerator) / mean(denominator), seeds [S] of each resampled
-  apart (they are different runs). A resample whose denominator mean is <= 0 counts as an unbounded
-  ratio (+-inf, the sign of its numerator): where a bound falls among those, the interval is unbounded
-  and NaN is returned. (Leaving them out once gave a bounded interval that was not one, and shifted
-  both bounds down whenever fewer than a tail were left out.) Returns (low, high); NaN with fewer than 2
-  finite seeds on either side."""
+def ratio_ci(numerator, denominator, level: float = LEVEL):
+  """Fieller's interval of mean(numerator) / mean(denominator), seeds [S] of each apart (they are
+  different runs): the ratios r with |mean(num) - r mean(den)| <= t * se(mean(num) - r mean(den)),
+  t from Student's t with Welch-Satterthwaite's degrees of freedom at the point ratio. At 3-5 seeds it
+  covers about `level` (simulated: 95-97% at 95%), where the percentile bootstrap used before covered
+  79-88%. Where the denominator's mean is <= 0, or not significantly above 0 (then the interval is
+  unbounded), returns NaN; NaN too with fewer than 2 finite seeds on either side. Returns (low, high)."""
+  from scipy import stats
+
   num, den = (np.asarray(v, np.float64) for v in (numerator, denominator))
   num, den = num[np.isfinite(num)], den[np.isfinite(den)]
   if len(num) < 2 or len(den) < 2:
     return math.nan, math.nan
-  rng = np.random.default_rng(seed)
-  top = num[rng.integers(0, len(num), (resamples, len(num)))].mean(axis=1)
-  bottom = den[rng.integers(0, len(den), (resamples, len(den)))].mean(axis=1)
-  ratios = np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), np.copysign(np.inf, top))
-  with np.errstate(invalid="ignore"):  # a bound among the infinite ones interpolates to NaN
-    low, high = np.percentile(ratios, [50 * (1 - level), 50 * (1 + level)])
-  if not (np.isfinite(low) and np.isfinite(high)):
+  a, b = num.mean(), den.mean()
+  va, vb = num.var(ddof=1) / len(num), den.var(ddof=1) / len(den)  # squared standard errors of the means
+  if b <= 0:
     return math.nan, math.nan
-  return float(low), float(high)
+  w_num, w_den = va, (a / b) ** 2 * vb  # the two variances of mean(num) - r mean(den) at r = a / b
+  if w_num + w_den > 0:
+    df = (w_num + w_den) ** 2 / (w_num ** 2 / (len(num) - 1) + w_den ** 2 / (len(den) - 1))
+  else:  # no spread on either side: the interval is the point
+    df = min(len(num), len(den)) - 1
+  t = stats.t.ppf(0.5 + level / 2, df)
+  quad = b * b - t * t * vb  # > 0: the denominator is significantly positive, the interval bounded
+  if quad <= 0:
+    return math.nan, math.nan
+  half = math.sqrt(t * t * (a * a * vb + va * quad))
+  return float((a * b - half) / quad), float((a * b + half) / quad)
 
 
 def format_ci(mean: float, low: float, high: float, digits: int = 3) -> str:

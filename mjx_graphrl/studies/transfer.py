@@ -176,7 +176,8 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
         *common.overrides_note(seeds, timesteps, ppo_set, seed, policies=policies, transfers=transfers),
         (f"PPO, {budget}, for every run (sources and from-scratch targets alike). Returns: mean over seeds of "
         "the deterministic evaluation, 95% Student-t interval; ratio = zero-shot mean / from-scratch mean "
-        "(only where that is positive) [95% bootstrap interval, seeds resampled]. "
+        "(only where that is positive) [95% Fieller interval, Welch's t; none where the from-scratch mean "
+        "is not significantly above 0]. "
         f"Target: >= {TARGET_RATIO:.0%} of the from-scratch return on legged18."), "",
         common.markdown_table(["policy", "trained on", "tested on", "return on source", "zero-shot on target",
                                "from scratch on target", "ratio", f">= {TARGET_RATIO:.0%} on legged18",
