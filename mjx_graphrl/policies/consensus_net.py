@@ -3,8 +3,10 @@
 Each robot i forms, from its neighbours only (seed 000 eqs. 1-4):
   M_i   = sum_j A_ij (p_j - p_i) / c        (eqs. 1-2, x and y)
   Phi_i = sum_j A_ij M_j / c                (eqs. 3-4, the neighbours' M: two-hop information)
-with c = N - 1 as in the seed (`normalization="n_minus_1"`) or c = 1 (`"sum"`, the default, which keeps
-the inputs' scale independent of N so that a policy trained on 6 robots drives 100).
+with c = N - 1 as in the seed (`normalization="n_minus_1"`) or c = 1 (`"sum"`, the default). With the
+sum, the expert's map from M_i to the action (u_i = M_i) is the same for every N, so a policy trained
+on 6 robots can drive 100; the inputs themselves grow with the degree (on a complete graph M_i =
+N (mean_j p_j - p_i)), so a large graph feeds the regressors values beyond those seen in training.
 Then two regressors shared by all robots, decoupled by axis as in the seed's v2 network:
   u_x,i = f_x(Mx_i, Phi_x,i)   and   u_y,i = f_y(My_i, Phi_y,i).
 """
