@@ -4,7 +4,7 @@ Each robot i forms, from its neighbours only (seed 000 eqs. 1-4):
   M_i   = sum_j A_ij (p_j - p_i) / c        (eqs. 1-2, x and y)
   Phi_i = sum_j A_ij M_j / c                (eqs. 3-4, the neighbours' M: two-hop information)
 with c = N - 1 as in the seed (`normalization="n_minus_1"`) or c = 1 (`"sum"`, the default). With the
-sum, the expert's map from M_i to the action (u_i = M_i) is the same for every N, so a policy trained
+sum, the expert's map from M_i to the action (u_i = gain M_i) is the same for every N, so a policy trained
 on 6 robots can drive 100; the inputs themselves grow with the degree (on a complete graph M_i =
 N (mean_j p_j - p_i)), so a large graph feeds the regressors values beyond those seen in training.
 Then two regressors shared by all robots, decoupled by axis as in the seed's v2 network:
