@@ -42,6 +42,8 @@ def final_evals(run_dir):
 def test_locomotion(tmp_path):
   out, res = study("locomotion", tmp_path, ("locomotion.md", "locomotion.png", "fig5_3.png"))
   table = (out / "locomotion.md").read_text()
+  # the scale's own settings: no override named (the seeds column's count once overwrote --seeds' value)
+  assert "Not the scale's own settings" not in table
   assert set(res["runs"]) == {"legged6/mlp", "legged6/recgcn"}
   for key, r in res["runs"].items():
     returns = np.array(r["returns"], float)
