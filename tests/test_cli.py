@@ -85,6 +85,8 @@ def test_unknown_group_names_exit_2_with_one_line(arg, expected):
   # ... naming the setting that made the bad env (eval_sizes, not the env's num_robots).
   ("algo.eval_topologies=[cycle,star]", "error: the evaluation (algo.eval_sizes, algo.eval_topologies, "
    "algo.eval_steps) at N=6, topology star: consensus: unknown topology 'star'; valid choices: complete,"),
+  ("algo.eval_sizes=[]", "error: imitation: eval_sizes must name at least one, got []"),
+  ("algo.eval_topologies=[]", "error: imitation: eval_topologies must name at least one, got []"),
   ("algo.eval_sizes=[6,1]", "error: the evaluation (algo.eval_sizes, algo.eval_topologies, algo.eval_steps) at "
    "N=1, topology complete: consensus: num_robots must be an integer >= 2, got 1"),
   ("algo=ppo distributed.enabled=true", "error: distributed: give run_dir=<path all processes share>"),

@@ -80,6 +80,8 @@ class ImitationConfig:
     check(self.max_grad_norm > 0, f"imitation: max_grad_norm must be > 0, got {self.max_grad_norm}")
     check(0 <= self.beta_min <= self.beta_start <= 1, "imitation: need 0 <= beta_min <= beta_start <= 1")
     check(0 < self.beta_decay <= 1, f"imitation: beta_decay must be in (0, 1], got {self.beta_decay}")
+    for name in ("eval_topologies", "eval_sizes"):  # (an empty table crashed its figure after all the training)
+      check(len(getattr(self, name)) > 0, f"imitation: {name} must name at least one, got []")
     check(self.buffer_size >= self.num_envs * self.rollout_length,
           "imitation: buffer_size must hold at least one iteration's transitions (num_envs * rollout_length)")
 
