@@ -45,8 +45,9 @@ from mjx_graphrl.errors import ArgumentParser, ConfigError, check_output_path
 from mjx_graphrl.interrupt import run_command
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
-# The policy an env trains by default (configs/env/*.yaml), for --untrained without --policy.
-DEFAULT_POLICY = {"consensus": "consensus"}
+# The policy an env trains by default (configs/env/*.yaml, whose /policy default a test compares), for
+# --untrained without --policy; the creatures' is recgcn.
+DEFAULT_POLICY = {"consensus": "consensus", "ant": "mlp"}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -216,3 +216,16 @@ def test_ctrl_c_while_writing_keeps_the_old_video_and_no_partial_file(tmp_path, 
   monkeypatch.setattr(render_module, "render", ctrl_c)
   assert render_module.main(["--untrained", "--env", "consensus", "--out", str(out)]) == 130
   assert capsys.readouterr().err.strip().splitlines()[-1] == f"interrupted: {out} was not written"
+
+
+def test_untrained_default_policy_is_each_envs_config_default():
+  """--untrained without --policy takes the policy `python train.py env=<name>` trains (for the ant,
+  whose observation is flat, recgcn failed); one test per configs/env/*.yaml so the two cannot drift."""
+  import yaml
+
+  from mjx_graphrl.render import DEFAULT_POLICY
+
+  for path in sorted((ROOT / "configs" / "env").glob("*.yaml")):
+    defaults = yaml.safe_load(path.read_text())["defaults"]
+    (policy,) = [d["/policy"] for d in defaults if isinstance(d, dict) and "/policy" in d]
+    assert DEFAULT_POLICY.get(path.stem, "recgcn") == policy, path.stem
