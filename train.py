@@ -16,14 +16,26 @@ GROUPS = ("env", "policy", "algo")
 
 
 def check_group_choices(argv: list[str]) -> None:
-  """Reject an unknown env/policy/algo name with one line and exit 2, before Hydra or JAX start."""
+  """Reject an unknown env/policy/algo name, or a group named twice, with one line and exit 2, before
+  Hydra or JAX start. A sweep's comma-separated names (`-m env=legged6,legged10`) are checked each."""
+  sweep = any(a in ("-m", "--multirun") or a.upper() == "HYDRA.MODE=MULTIRUN" for a in argv)
+  given = {}
   for arg in argv:
     key, sep, value = arg.lstrip("+").partition("=")
     if sep and key in GROUPS:
-      choices = sorted(p.stem for p in (CONFIG_DIR / key).glob("*.yaml"))
-      if value not in choices:
-        print(f"error: unknown {key} '{value}'; valid choices: {', '.join(choices)}", file=sys.stderr)
+      if key in given:  # Hydra keeps the last without a word: env=legged6 env=legged18 trained legged18
+        print(f"error: {key} is chosen twice ({key}={given[key]} and {key}={value}); give it once",
+              file=sys.stderr)
         sys.exit(2)
+      given[key] = value
+      choices = sorted(p.stem for p in (CONFIG_DIR / key).glob("*.yaml"))
+      if "," in value and not sweep:  # (Hydra's own report of it is three lines and exit 1)
+        print(f"error: {key}={value} names several; give one, or add -m to sweep over them", file=sys.stderr)
+        sys.exit(2)
+      for name in value.split(","):
+        if name not in choices:
+          print(f"error: unknown {key} '{name}'; valid choices: {', '.join(choices)}", file=sys.stderr)
+          sys.exit(2)
 
 
 def check_overrides(argv: list[str]) -> None:

@@ -70,9 +70,13 @@ def test_a_compile_cache_that_cannot_be_written_is_one_note_and_the_run_goes_on(
   ("env=swarm", "error: unknown env 'swarm'; valid choices: ant, consensus, legged10, legged18, legged6"),
   ("policy=transformer", "error: unknown policy 'transformer'; valid choices: "),
   ("algo=sac", "error: unknown algo 'sac'; valid choices: "),
+  # Hydra keeps the last of two choices without a word (this trained legged18 for hours)
+  ("env=legged6 env=legged18", "error: env is chosen twice (env=legged6 and env=legged18); give it once"),
+  ("env=legged6,legged10", "error: env=legged6,legged10 names several; give one, or add -m to sweep over them"),
+  ("-m env=legged6,legged01", "error: unknown env 'legged01'; valid choices: "),  # a sweep's names, each
 ])
 def test_unknown_group_names_exit_2_with_one_line(arg, expected):
-  result = train(arg, timeout=60)
+  result = train(*arg.split(" "), timeout=60)
   assert result.returncode == 2
   assert result.stderr.strip().count("\n") == 0 and result.stderr.startswith(expected), result.stderr
 
