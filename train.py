@@ -208,7 +208,12 @@ def launch(raw: dict, resolved_yaml: str, preset: str | None = None) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
   except OSError as e:
     raise ConfigError(f"run_dir: cannot create {run_dir}: {e.strerror}") from None
-  if jax.process_index() == 0:  # atomically: the other processes of a resumed run may be reading it
+  finished = False  # a resume with nothing left to train keeps the run's config.yaml: it still describes it
+  if raw.get("resume") and algo_name != "imitation":
+    from mjx_graphrl import checkpoint
+    latest = checkpoint.latest(Path(raw["resume"]) / "checkpoints")
+    finished = latest is not None and int(latest.name) >= config.num_updates
+  if jax.process_index() == 0 and not finished:  # atomically: the other processes of a resumed run may read it
     tmp = run_dir / "config.yaml.tmp"
     tmp.write_text(resolved_yaml)
     tmp.replace(run_dir / "config.yaml")

@@ -207,6 +207,33 @@ def test_resume_with_other_settings_is_one_line_and_leaves_the_run_alone(tmp_pat
   assert result.returncode == 2 and result.stderr.strip() == f"error: resume: {run} has no checkpoints/ directory"
 
 
+def test_a_resume_with_nothing_left_to_train_leaves_config_yaml_alone(tmp_path, monkeypatch):
+  """In process, the trainer replaced: resuming a run whose last checkpoint is at or past the updates
+  asked for trains nothing (run_ppo says so), and config.yaml must still be the run's (render, resume
+  and the studies read it), not the smaller total_timesteps given; with updates left it is rewritten."""
+  from hydra import compose, initialize_config_dir
+  from omegaconf import OmegaConf
+
+  from mjx_graphrl.algos import ppo_run
+
+  train_py = load_train_py()
+  monkeypatch.setattr(ppo_run, "run_ppo", lambda *args, **kwargs: {})
+  run = tmp_path / "run"
+  overrides = ["algo=ppo", "policy=gcn", "algo.num_envs=8", "algo.num_unrolls=2", "algo.num_minibatches=4"]
+  with initialize_config_dir(config_dir=str(train_py.CONFIG_DIR), version_base=None):
+    trained = compose("config", overrides=[*overrides, "algo.total_timesteps=800", f"run_dir={run}"])
+    shorter = compose("config", overrides=[*overrides, "algo.total_timesteps=400", f"resume={run}"])
+    longer = compose("config", overrides=[*overrides, "algo.total_timesteps=8000", f"resume={run}"])
+  saved = OmegaConf.to_yaml(trained)
+  run.mkdir()
+  (run / "config.yaml").write_text(saved)
+  (run / "checkpoints" / "10").mkdir(parents=True)  # 800 steps: 10 updates of 80 (8 envs x 5 steps x 2)
+  train_py.launch(OmegaConf.to_container(shorter, resolve=True), OmegaConf.to_yaml(shorter), "ppo")
+  assert (run / "config.yaml").read_text() == saved
+  train_py.launch(OmegaConf.to_container(longer, resolve=True), OmegaConf.to_yaml(longer), "ppo")
+  assert "total_timesteps: 8000" in (run / "config.yaml").read_text()
+
+
 def test_the_replay_switches_are_free_to_change_on_resume():
   """train.py names them itself (it imports no jax before its checks): they must stay ppo.REPLAY_SWITCHES."""
   from mjx_graphrl.algos.ppo import REPLAY_SWITCHES
