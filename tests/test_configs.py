@@ -152,6 +152,9 @@ def test_env_label_names_what_overrides_change(env):
   if name.startswith("legged"):
     _, fields = as_dict(composed(f"env={env}", "env.num_legs=12").env)
     assert env_label(name, fields) == f"{name}-num_legs=12"
+    joints = 2 if name == "legged6_multijoint" else 3  # (legged6 with 3 joints a leg was labelled legged6)
+    _, fields = as_dict(composed(f"env={env}", f"env.joints_per_leg={joints}").env)
+    assert env_label(name, fields) == f"{name}-joints_per_leg={joints}"
 
 
 def test_thesis_preset_sets_the_seed_001_table():

@@ -15,9 +15,9 @@ from mjx_graphrl.errors import ConfigError
 ENVS: dict[str, tuple[str, str, dict]] = {
   "consensus": ("mjx_graphrl.envs.consensus", "make_consensus_env", {}),
   "ant": ("mjx_graphrl.envs.brax_adapter", "make_brax_env", {"name": "ant"}),
-  "legged6": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 6}),
-  "legged10": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 10}),
-  "legged18": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 18}),
+  "legged6": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 6, "joints_per_leg": 2}),
+  "legged10": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 10, "joints_per_leg": 2}),
+  "legged18": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 18, "joints_per_leg": 2}),
   "legged6_multijoint": ("mjx_graphrl.envs.legged", "make_legged_env", {"num_legs": 6, "joints_per_leg": 3}),
 }
 
