@@ -32,6 +32,7 @@ if "mujoco" not in sys.modules:
 
 import dataclasses
 import importlib
+import re
 import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -179,7 +180,10 @@ def untrained(env_name: str, policy_name: str | None = None, env_overrides: dict
 
   env = make_env(env_name, **(env_overrides or {}))
   policy_name = policy_name or DEFAULT_POLICY.get(env_name, "recgcn")
-  policy = make_policy(policy_name, env, **(policy_overrides or {}))
+  try:
+    policy = make_policy(policy_name, env, **(policy_overrides or {}))
+  except ConfigError as e:  # its hints name train.py's overrides: say them as this command's flags
+    raise ConfigError(re.sub(r"\b(policy|env)=", r"--\1 ", str(e))) from None
   # Jitted: run op by op, Brax's ant reset took 37 s on a 2-core CPU (legged18's 15 s), 5 s compiled.
   params = jax.jit(lambda k_env, k_params: policy.init(k_params, env.reset(k_env).obs))(
     jax.random.PRNGKey(seed), jax.random.PRNGKey(seed + 1))

@@ -114,6 +114,13 @@ def test_bad_input_is_one_line(tmp_path, capsys):
   assert "error: render: --env, --policy and --policy-set go with --untrained" in capsys.readouterr().err
   with pytest.raises(ConfigError, match="steps must be an integer >= 1"):
     RenderConfig(steps=0)
+  # A policy that cannot drive the env: the hint names render's flags, not train.py's overrides.
+  with pytest.raises(ConfigError) as e:
+    untrained("ant", "gcn")
+  assert str(e.value) == ("--policy gcn needs a graph observation, and env 'ant' has a flat one only; use "
+                          "--policy mlp, or a creature (legged6, legged10, legged18, ...)")
+  with pytest.raises(ConfigError, match=r"^--policy consensus needs the swarm env \(--env consensus\)"):
+    untrained("legged6", "consensus")
   # A broken config.yaml, and an mlp asked to drive a swarm of another size (its input has one size).
   run = tmp_path / "run"
   run.mkdir()
