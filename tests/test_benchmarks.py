@@ -332,6 +332,8 @@ def test_help_lists_every_benchmark_with_what_it_measures(capsys):
   ("scaling", ["--cpu", "--plot", "curves.txt"], "curves.txt: matplotlib writes no '.txt' figures; give one of "),
   ("scaling", ["--cpu", "--plot", "<file>/curves.png"], "is a file, not a directory"),
   ("scaling", ["--cpu", "--run-root", "<file>"], "is a file, not a directory"),
+  ("scaling", ["--cpu", "--env", "legged08"], "unknown env 'legged08'; valid choices: ant, consensus, "),
+  ("scaling", ["--cpu", "--policy", "gnn"], "unknown policy 'gnn'; valid choices: consensus, gcn, "),
 ])
 def test_benchmarks_refuse_bad_input_before_measuring_anything(bench, args, message, tmp_path, capsys):
   """A bad number, name or output path is one error (exit 2) before anything is timed: not a

@@ -168,6 +168,10 @@ def main(argv: list[str]) -> int:
   args = p.parse_args(argv)
   if not TRAIN_PY.is_file():
     p.error(f"needs train.py at {TRAIN_PY}: run it from a checkout of the repository")
+  for group in ("env", "policy"):  # before any run starts (train.py would refuse it only then, exit 1 here)
+    choices = sorted(f.stem for f in (TRAIN_PY.parent / "configs" / group).glob("*.yaml"))
+    if getattr(args, group) not in choices:
+      p.error(f"unknown {group} '{getattr(args, group)}'; valid choices: {', '.join(choices)}")
   if any(d < 1 for d in args.devices) or len(set(args.devices)) != len(args.devices):
     p.error(f"--devices takes distinct counts >= 1, got {args.devices}")
   if any(args.evals % d for d in args.devices):
