@@ -168,9 +168,11 @@ def main(argv: list[str]) -> int:
   args = p.parse_args(argv)
   if not TRAIN_PY.is_file():
     p.error(f"needs train.py at {TRAIN_PY}: run it from a checkout of the repository")
-  for group in ("env", "policy"):  # before any run starts (train.py would refuse it only then, exit 1 here)
-    choices = sorted(f.stem for f in (TRAIN_PY.parent / "configs" / group).glob("*.yaml"))
-    if getattr(args, group) not in choices:
+  from mjx_graphrl.envs import env_names
+  from mjx_graphrl.policies import policy_names
+
+  for group, choices in (("env", env_names()), ("policy", policy_names())):  # before any run starts
+    if getattr(args, group) not in choices:  # (train.py refuses it only then, and this exits 1)
       p.error(f"unknown {group} '{getattr(args, group)}'; valid choices: {', '.join(choices)}")
   if any(d < 1 for d in args.devices) or len(set(args.devices)) != len(args.devices):
     p.error(f"--devices takes distinct counts >= 1, got {args.devices}")
