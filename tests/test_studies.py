@@ -332,6 +332,16 @@ def test_mean_ci_is_the_student_t_interval_of_the_mean_over_seeds():
   np.testing.assert_allclose([low, high], [2.0 - 6.313752 * 2.0, 2.0 + 6.313752 * 2.0], rtol=1e-6)
 
 
+def test_format_ci_writes_returns_in_whole_units_and_small_values_to_three_figures():
+  # session 41's legged6 recgcn at 10M steps: 3 significant figures gave '1e+03 [879, 1.12e+03]'
+  assert common.format_ci(1000.45, 879.32, 1121.58) == "1,000 [879, 1,122]"
+  assert common.format_ci(-1532.6, -1800.2, 99.96) == "-1,533 [-1,800, 100]"
+  assert common.format_ci(0.0521, 0.04, 1.234) == "0.0521 [0.04, 1.23]"
+  assert common.format_ci(1234.0, np.nan, np.nan) == "1,234"  # one seed: no interval
+  assert common.format_ci(np.nan, 1.0, 2.0) == "-"
+  assert common.format_number(45.94) == "45.9" and common.format_number(932.4) == "932"
+
+
 def test_ratio_ci_is_fiellers_and_covers_its_level_at_a_few_seeds():
   from scipy import stats
 

@@ -67,13 +67,19 @@ def ratio_ci(numerator, denominator, level: float = LEVEL):
   return float((a * b - half) / quad), float((a * b + half) / quad)
 
 
+def format_number(x: float, digits: int = 3) -> str:
+  """`digits` significant figures ('12.3', '0.0521'), but whole units with thousands separators from
+  100 on ('1,122', not '1.12e+03'): returns of a thousand and more stay readable and exact to the unit."""
+  return f"{x:,.0f}" if abs(x) >= 100 else f"{x:.{digits}g}"
+
+
 def format_ci(mean: float, low: float, high: float, digits: int = 3) -> str:
-  """'12.3 [10.1, 14.5]'; '-' for a NaN mean; no interval where it is NaN (one seed)."""
+  """'12.3 [10.1, 14.5]', '1,000 [879, 1,122]'; '-' for a NaN mean; no interval where it is NaN (one seed)."""
   if not np.isfinite(mean):
     return "-"
   if not (np.isfinite(low) and np.isfinite(high)):
-    return f"{mean:.{digits}g}"
-  return f"{mean:.{digits}g} [{low:.{digits}g}, {high:.{digits}g}]"
+    return format_number(mean, digits)
+  return f"{format_number(mean, digits)} [{format_number(low, digits)}, {format_number(high, digits)}]"
 
 
 def markdown_table(header: list[str], rows: list[list[Any]]) -> str:

@@ -196,7 +196,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       r = results["runs"][f"{env}/{p}"]
       ci = common.format_ci(r["final_mean"], r["final_low"], r["final_high"])
       finite = int(np.isfinite(np.asarray(r["returns"][-1], float)).sum())  # those the mean and interval use
-      rows.append([key, env, p, finite, ci, f"{r['final_length']:.0f}", f"{r['above_healthy']:.3g}"])
+      rows.append([key, env, p, finite, ci, f"{r['final_length']:.0f}", common.format_number(r["above_healthy"])])
   common.save(fig, out / "locomotion.png")
   for key in s.experiments:  # one figure per experiment as well, as the seed's
     title, env, policies = EXPERIMENTS[key]

@@ -150,7 +150,7 @@ def run(out_dir, scale: str = "small", seeds: int | None = None, timesteps: int 
       rows.append([policy, source, target, common.format_ci(*src), common.format_ci(*z), common.format_ci(*sc),
                    (f"{ratio:.0%}" + (f" [{ratio_low:.0%}, {ratio_high:.0%}]" if np.isfinite(ratio_low) else ""))
                    if np.isfinite(ratio) else "-", mark,
-                   f"{zero_len.mean():.0f} / {scratch_len:.0f}", f"{above[0]:.3g} / {above[1]:.3g}"])
+                   f"{zero_len.mean():.0f} / {scratch_len:.0f}", " / ".join(map(common.format_number, above))])
 
   # Bars: zero-shot vs scratch per transfer, with the intervals.
   fig, (ax,) = common.figure(1, size=(max(5.0, 1.6 * len(rows)), 3.6))
