@@ -401,11 +401,12 @@ def test_ppo_brax_part_trains_ours_and_brax_for_the_same_steps(ant_steps, chunks
   def ours(config, env, policy, n_chunks, warmup):
     seen["ours_updates"] = config.num_updates
     seen["ours_chunks"] = ppo.num_chunks(config, n_chunks)
-    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "env_steps": config.total_timesteps}
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "train_wall_s": 0.9,
+            "env_steps": config.total_timesteps}
 
   def brax(num_timesteps, num_evals, *args):
     seen["brax_steps"], seen["brax_epochs"] = num_timesteps, num_evals - 1
-    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "env_steps": num_timesteps}
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "eval_s": 0.1, "env_steps": num_timesteps}
 
   monkeypatch.setattr(ppo, "train_timed", ours)
   monkeypatch.setattr(ppo, "brax_baseline", brax)
@@ -416,6 +417,23 @@ def test_ppo_brax_part_trains_ours_and_brax_for_the_same_steps(ant_steps, chunks
   assert seen["brax_steps"] == updates * per_update >= ant_steps and seen["brax_epochs"] == chunks
   # Brax's own rounding (its ppo/train.py) of what it is given: the same updates, not more
   assert seen["brax_epochs"] * math.ceil(seen["brax_steps"] / (seen["brax_epochs"] * per_update)) == updates
+
+
+def test_ppo_brax_row_also_compares_the_walls_without_their_evaluations(tmp_path, monkeypatch):
+  """Brax's trainer evaluates num_evals times one after another, ours once at the end: session 37's
+  wall ratio 0.57x counted ten more evaluations on Brax's side."""
+  from mjx_graphrl.benchmarks import ppo
+
+  ours = {"steady_steps_per_s": 10.0, "reward": 4.0, "wall_s": 78.0, "train_wall_s": 76.4, "env_steps": 7}
+  brax = {"steady_steps_per_s": 8.0, "reward": 5.0, "wall_s": 137.4, "eval_s": 16.4, "env_steps": 7}
+  monkeypatch.setattr(ppo, "train_timed", lambda *a, **k: ours)
+  monkeypatch.setattr(ppo, "brax_baseline", lambda *a, **k: brax)
+  out = tmp_path / "ppo.jsonl"
+  assert ppo.main(["--parts", "brax", "--out", str(out)]) == 0
+  row = [json.loads(line) for line in out.read_text().splitlines()][-1]
+  assert row["benchmark"] == "ppo_vs_brax_ant" and row["throughput_ratio"] == 1.25
+  assert row["ours_eval_s"] == pytest.approx(1.6) and row["brax_eval_s"] == 16.4
+  assert row["wall_ratio_without_evals"] == pytest.approx(76.4 / 121.0)
 
 
 def test_ppo_brax_part_keeps_our_ant_row_when_brax_is_cut_off(tmp_path, monkeypatch):

@@ -151,7 +151,9 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
   wall = time.perf_counter() - t0
   return {"wall_s": wall, "steady_steps_per_s": brax_steady_sps([m for _, _, m in stamps], warmup_epochs),
           "reward": float(stamps[-1][2]["eval/episode_reward"]), "env_steps": int(stamps[-1][0]),
-          "first_eval_s": stamps[0][1] - t0}
+          "first_eval_s": stamps[0][1] - t0,
+          # all num_evals evaluations, one after another (the first's compile in it): Brax's own clock
+          "eval_s": float(stamps[-1][2].get("eval/walltime", float("nan")))}
 
 
 def legged_config(num_envs: int, total_timesteps: int, **overrides) -> PPOConfig:
@@ -275,6 +277,9 @@ def main(argv: list[str]) -> int:
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
                  "ours_env_steps": ours["env_steps"], "brax_env_steps": brax["env_steps"],
                  "throughput_ratio": ours["steady_steps_per_s"] / brax["steady_steps_per_s"],
+                 # Brax evaluates num_evals times, ours once: the walls also without their evaluations
+                 "ours_eval_s": ours["wall_s"] - ours["train_wall_s"], "brax_eval_s": brax["eval_s"],
+                 "wall_ratio_without_evals": ours["train_wall_s"] / (brax["wall_s"] - brax["eval_s"]),
                  **info})
     write_jsonl(rows[-1:], args.out)
 
