@@ -360,22 +360,29 @@ def test_ctrl_c_in_the_final_evaluation_is_one_line_and_exit_130(tmp_path):
   assert not (run_dir / "eval.md").exists()
 
 
-def test_ctrl_c_while_train_py_still_imports_is_one_line_and_exit_130(tmp_path):
-  """SIGINT half a second in, while Python imports Hydra and JAX (seconds, before main's own Ctrl-C
-  handling): one line and exit 130, not a KeyboardInterrupt traceback from inside an import."""
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_while_train_py_still_imports_is_one_line_and_exit_130(tmp_path, presses):
+  """SIGINT while Python imports Hydra, JAX and orbax (seconds, before main's own Ctrl-C handling): one
+  line and exit 130, not a KeyboardInterrupt traceback from inside an import, nor (session 41, 13 of 20
+  tries at 0.5 s) a silent SIGSEGV or an ImportError from inside jaxlib's initialization. Three points
+  in the imports each; a second press leaves at once, with the same line."""
   import signal
   import time
 
   from conftest import cpu_subprocess_env
 
-  proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / 'run'}"],
-                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                          env=cpu_subprocess_env())
-  time.sleep(0.5)
-  proc.send_signal(signal.SIGINT)
-  _, err = proc.communicate(timeout=60)
-  assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
-  assert err.strip().splitlines()[-1] == "interrupted before training started: nothing was trained"
+  for i, delay in enumerate((0.3, 0.6, 1.2)):
+    proc = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *TINY, f"run_dir={tmp_path / f'run{i}'}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=cpu_subprocess_env())
+    time.sleep(delay)
+    for _ in range(presses):
+      proc.send_signal(signal.SIGINT)
+      time.sleep(0.05)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, (delay, proc.returncode, err[-2000:])
+    assert err.strip().splitlines()[-1] == "interrupted before training started: nothing was trained"
+    assert not (tmp_path / f"run{i}").exists()  # nothing was written
 
 
 def test_ctrl_c_before_the_first_checkpoint_says_nothing_is_saved(tmp_path, monkeypatch, capsys):
