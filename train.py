@@ -7,7 +7,6 @@ seed 000's consensus network on the swarm by DAgger (about a minute on a laptop 
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -100,7 +99,7 @@ def _unknown_key(config, key: str) -> str | None:
 
 
 def main(release_ctrl_c=lambda: None) -> None:
-  """Compose the config with Hydra and launch the run; `release_ctrl_c` (HeldCtrlC.release) is called
+  """Compose the config with Hydra and launch the run; `release_ctrl_c` (interrupt.HeldCtrlC.release) is called
   once Hydra has composed it."""
   import hydra
   from omegaconf import OmegaConf
@@ -329,35 +328,6 @@ def check_resume(run: Path, raw: dict) -> None:
 STARTUP_STOP = "interrupted before training started: nothing was trained"
 
 
-class HeldCtrlC:
-  """Ctrl-C held back while a run starts: a KeyboardInterrupt raised inside an extension's
-  initialization (jaxlib's, orbax's, MuJoCo's) crashed the process without a word (SIGSEGV) or turned
-  into an ImportError, and one raised inside Hydra's composition into a garbled config error (13 of 20
-  tries half a second in, 1 of 8 at 2.6 s). A press is answered at `release()`, once the config is
-  composed (KeyboardInterrupt, which __main__ answers in one line); a second press leaves at once."""
-
-  def __init__(self):
-    import signal
-
-    self.pressed = False
-    self._previous = signal.signal(signal.SIGINT, self._hold)
-
-  def _hold(self, signum, frame):
-    if self.pressed:  # pressed again: nothing is written yet, so leave now, skipping the interpreter's teardown
-      print(STARTUP_STOP, file=sys.stderr, flush=True)
-      os._exit(130)
-    self.pressed = True
-
-  def release(self) -> None:
-    import signal
-
-    if self._previous is not None:
-      signal.signal(signal.SIGINT, self._previous)
-      self._previous = None
-    if self.pressed:
-      raise KeyboardInterrupt
-
-
 def preload(argv: list[str]) -> None:
   """Import what a run loads, while Ctrl-C is held: jax, the runners (orbax, tensorboardX) and, for a
   creature (or the ant), MuJoCo and MJX."""
@@ -371,14 +341,15 @@ def preload(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+  from mjx_graphrl.interrupt import HeldCtrlC, exit_skipping_teardown, redeliver_swallowed_ctrl_c  # stdlib alone
+
   try:
-    held = HeldCtrlC()
+    held = HeldCtrlC(STARTUP_STOP)
     check_group_choices(sys.argv[1:])
     check_overrides(sys.argv[1:])
     preload(sys.argv[1:])
-    from mjx_graphrl.interrupt import redeliver_swallowed_ctrl_c
     redeliver_swallowed_ctrl_c()  # a Ctrl-C inside jax's garbage-collector callback still stops the run
     main(held.release)
   except KeyboardInterrupt:  # Ctrl-C while Hydra, JAX or the env still load (main answers it from then on)
-    print(STARTUP_STOP, file=sys.stderr, flush=True)
-    os._exit(130)  # skipping the teardown, which crashed after a Ctrl-C inside XLA (interrupt.py)
+    print(STARTUP_STOP, file=sys.stderr)
+    exit_skipping_teardown(130)  # the teardown crashed after a Ctrl-C inside XLA

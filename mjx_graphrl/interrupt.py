@@ -39,6 +39,31 @@ class StopRequest:
       signal.signal(signal.SIGINT, self._previous)
 
 
+class HeldCtrlC:
+  """Ctrl-C held back while a command starts: a KeyboardInterrupt raised inside an extension's
+  initialization (jaxlib's, orbax's, MuJoCo's) crashed the process without a word (SIGSEGV) or turned
+  into an ImportError, and one raised inside Hydra's composition into a garbled config error (train.py:
+  13 of 20 tries half a second in, 1 of 8 at 2.6 s). A press is answered at `release()` (a
+  KeyboardInterrupt); a second press prints `message` and leaves at once, for nothing is written yet."""
+
+  def __init__(self, message: str):
+    self.message, self.pressed = message, False
+    self._previous = signal.signal(signal.SIGINT, self._hold)
+
+  def _hold(self, signum, frame):
+    if self.pressed:
+      print(self.message, file=sys.stderr)
+      exit_skipping_teardown(130)
+    self.pressed = True
+
+  def release(self) -> None:
+    if self._previous is not None:
+      signal.signal(signal.SIGINT, self._previous)
+      self._previous = None
+    if self.pressed:
+      raise KeyboardInterrupt
+
+
 def wait_ready(tree, poll_s: float = 0.005):
   """Wait until every jax array in `tree` is computed, in short sleeps rather than one blocking call
   into XLA, and return `tree`. Python runs signal handlers only between its own steps: while the main
