@@ -11,6 +11,8 @@ import subprocess
 import sys
 import time
 
+import jax
+import jax.numpy as jnp
 import pytest
 from conftest import ROOT, cpu_subprocess_env
 
@@ -454,3 +456,77 @@ def test_ppo_brax_part_keeps_our_ant_row_when_brax_is_cut_off(tmp_path, monkeypa
   assert [r["benchmark"] for r in rows] == ["ppo_ant_ours"]
   assert rows[0]["steady_steps_per_s"] == 123.0 and rows[0]["reward"] == 4.5 and rows[0]["num_envs"] == 4096
   assert "device" in rows[0] and "versions" in rows[0]
+
+
+def _dot_precisions(jaxpr) -> set[str]:
+  """The precision of every dot_general in a jaxpr, nested ones (pjit, ...) included."""
+  from jax.extend.core import jaxprs_in_params
+
+  jaxpr = getattr(jaxpr, "jaxpr", jaxpr)  # a ClosedJaxpr's
+  found = set()
+  for eqn in jaxpr.eqns:
+    if eqn.primitive.name == "dot_general":
+      found.add(str(eqn.params["precision"]))
+    for sub in jaxprs_in_params(eqn.params):
+      found |= _dot_precisions(sub)
+  return found
+
+
+def test_brax_baseline_applies_its_networks_at_the_asked_precision_and_leaves_the_rest(monkeypatch):
+  """Brax's networks set no precision, so on a GPU JAX's default rounded their float32 matmuls to TF32
+  while ours ran in float32: the throughput ratio compared two different computations."""
+  from brax.training.agents.ppo import train as brax_ppo
+
+  from mjx_graphrl.benchmarks import ppo
+
+  seen = {}
+
+  def fake_train(network_factory, progress_fn, **kwargs):
+    nets = network_factory(3, 2)
+    for name in ("policy_network", "value_network"):
+      net = getattr(nets, name)
+      params = net.init(jax.random.PRNGKey(0))
+      apply = jax.make_jaxpr(lambda p, x, net=net: net.apply(None, p, x))
+      seen[name] = _dot_precisions(apply(params, jnp.ones((4, 3))))
+    # what the trainer traces outside its networks (the physics, in the real one) keeps JAX's default
+    seen["outside"] = _dot_precisions(jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))))
+    progress_fn(0, {"eval/episode_reward": 1.0, "eval/walltime": 0.5})
+
+  monkeypatch.setattr(brax_ppo, "train", fake_train)
+  for precision, expect in (("float32", "HIGHEST"), ("bf16", "BF16_BF16_F32")):
+    ppo.brax_baseline(1, 2, 4, 0, (5,), precision)
+    for name in ("policy_network", "value_network"):
+      assert seen[name] and all(expect in p for p in seen[name]), (precision, name, seen[name])
+    assert seen["outside"] == {"None"}
+
+
+def test_ppo_brax_part_gives_both_trainers_one_precision_and_records_it(tmp_path, monkeypatch):
+  """--ant-precision sets ours' policy and Brax's networks alike; on this CPU both fall back to
+  float32, and the row says so rather than what was asked."""
+  from mjx_graphrl.benchmarks import ppo
+  from mjx_graphrl.policies import base
+
+  seen = {}
+
+  def ours(config, env, policy, *args):
+    seen["ours"] = policy.precision
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "train_wall_s": 0.9, "env_steps": 1}
+
+  def brax(*args):
+    seen["brax"] = args[5]
+    return {"steady_steps_per_s": 1.0, "reward": 1.0, "wall_s": 1.0, "eval_s": 0.1, "env_steps": 1}
+
+  monkeypatch.setattr(ppo, "train_timed", ours)
+  monkeypatch.setattr(ppo, "brax_baseline", brax)
+  monkeypatch.setattr(base, "_WARNED", set())  # it warns once per process
+  out = tmp_path / "ppo.jsonl"
+  with pytest.warns(UserWarning, match="applies on GPUs only"):
+    assert ppo.main(["--parts", "brax", "--ant-precision", "bf16_3x", "--out", str(out)]) == 0
+  rows = [json.loads(line) for line in out.read_text().splitlines()]
+  assert seen == {"ours": "float32", "brax": "float32"}
+  assert [(r["benchmark"], r["precision"]) for r in rows] == [("ppo_ant_ours", "float32"),
+                                                              ("ppo_vs_brax_ant", "float32")]
+  monkeypatch.setattr(jax, "default_backend", lambda: "gpu")  # what a GPU keeps
+  assert ppo.main(["--parts", "brax", "--ant-precision", "bf16_3x", "--out", str(out)]) == 0
+  assert seen == {"ours": "bf16_3x", "brax": "bf16_3x"}
+  assert json.loads(out.read_text().splitlines()[-1])["precision"] == "bf16_3x"

@@ -17,7 +17,7 @@
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
 # steps), PR (recgcn precisions), RUN (run directory to render), SPC (steps per call of envs), SEGBS
 # (batch sizes of seg), EARGS (more flags of envs), PROF (above), STUDY/SS/SG/SARGS (the study part),
-# SCSET (more --set overrides of scale1), JENVS/JBS (the jac part's creatures, default legged18, and
+# SCSET (more --set overrides of scale1), AP (brax's --ant-precision, one run per word), JENVS/JBS (the jac part's creatures, default legged18, and
 # batch size, default 4096), SEEDARGS (more flags of seeds, e.g. "--seed-envs 16 --seed-updates 200").
 # One compile cache serves every part.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target .pydeps .whl/*.whl && export PYTHONPATH=$PWD/.pydeps:$PWD || exit
@@ -37,7 +37,15 @@ egl_env() {
 }
 run_part() {
   case $1 in
-    probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL' ;;
+    probe) nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv; python3 -c "import jax,mujoco,brax,flax,optax;print(jax.__version__,mujoco.__version__,jax.devices())"; ldconfig -p | grep -i -E 'egl|osmesa|libGL'
+        # which precision a float32 matmul gets when nothing names one (Brax's networks and MJX name none)
+        python3 -c "
+import contextlib, jax, numpy as np
+a = jax.random.normal(jax.random.PRNGKey(0), (1024, 1024)); ref = np.asarray(a, np.float64) @ np.asarray(a, np.float64)
+def err(name):
+  with jax.default_matmul_precision(name) if name else contextlib.nullcontext():
+    return float(np.abs(np.asarray(jax.jit(lambda x: x @ x)(a)) - ref).max() / np.abs(ref).max())
+print('matmul max rel error by precision:', {n or 'default': err(n) for n in (None, 'float32', 'tensorfloat32', 'bfloat16')})" ;;
     envs) $B envs --envs ${ENVS:-ant legged6 legged18} --batch-sizes $BS --steps-per-call ${SPC:-100} $EARGS --out $OUT/envs.jsonl ;;
     jac) # ant and JENVS (default legged18) at JBS envs, then JENVS again with MJX's sparse mass matrix
         for js in "ant $JENVS" "$JENVS --set jacobian=sparse"; do
@@ -50,7 +58,7 @@ run_part() {
     seg) $B policies --batch-sizes ${SEGBS:-4096} --policies recgcn --backends segment dense --out $OUT/seg.jsonl ;;
     scale1) $B scaling --devices 1 --run-root /tmp/scale --set policy.precision=tf32 compile_cache=null $SCSET --out $OUT/scale1.jsonl --plot $OUT/scale1.png; ls /tmp/scale/devices1 ;;
     legged) $B ppo --parts policies --policies $POL --legged-steps $LS --recgcn-precisions $PR --out $OUT/legged.jsonl ;;
-    brax) $B ppo --parts brax --out $OUT/brax.jsonl ;;
+    brax) for ap in ${AP:-float32}; do $B ppo --parts brax --ant-precision $ap --out $OUT/brax.jsonl; done ;;
     seeds) $B ppo --parts seeds $SEEDARGS --out $OUT/seeds.jsonl ;;
     breakdown) for extra in "" "--policy-set separate_critic=false" "--ppo-set num_minibatches=8"; do
         $B ppo --parts breakdown --policies recgcn --recgcn-precisions $PR $extra --out $OUT/breakdown.jsonl; done ;;
@@ -82,7 +90,7 @@ run_part() {
     *) echo "unknown part $1" ;;
   esac
 }
-export PROF SPC SEGBS EARGS STUDY SS SG SARGS SCSET JENVS JBS SEEDARGS  # (PROF holds JSON: exported, not spliced into the quoted command below)
+export PROF SPC SEGBS EARGS STUDY SS SG SARGS SCSET JENVS JBS SEEDARGS AP  # (PROF holds JSON: exported, not spliced into the quoted command below)
 for p in $PARTS; do
   n=${p%%:*}; s=${p##*:}; t0=$(date +%s)
   echo "=== $n (limit $s s) $(date -u +%T)"

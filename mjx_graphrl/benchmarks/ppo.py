@@ -5,8 +5,10 @@ Parts (choose with --parts):
            (4096 envs, batch 2048, 32 minibatches, unroll 5, 4 updates per batch, discount 0.97,
            lr 3e-4, entropy 1e-2, reward scaling 10), --ant-steps env steps each, rounded up as Brax
            rounds them, to whole updates in each of --chunks epochs, so that the two train as many
-           steps (rows: ours alone, "ppo_ant_ours", as soon as it is measured; then both,
-           "ppo_vs_brax_ant").
+           steps, both networks' matmuls at --ant-precision, the physics at JAX's default on both
+           sides (rows: ours alone, "ppo_ant_ours", as soon as it is measured; then both,
+           "ppo_vs_brax_ant"). Rows without a "precision" key ran ours in float32 and Brax's
+           networks at JAX's default.
   policies legged18 with mlp, recgcn and gcn (--policies picks; one recgcn run per --recgcn-precisions):
            training env-steps/s and the ratio to raw stepping of the same env and batch; each run is
            seed 001's whole budget (10M steps), timed with compile (train wall: through the last
@@ -123,12 +125,11 @@ def brax_batch_size(num_envs: int) -> int:
 
 
 def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epochs: int,
-                  hidden: tuple[int, ...]) -> dict:
+                  hidden: tuple[int, ...], precision: str = "float32") -> dict:
   """Brax's PPO trainer on its ant with the same settings and the same networks as ours (policy and
-  value MLPs of `hidden`, swish), deterministic evaluation as ours. Steady rate: see `brax_steady_sps`;
+  value MLPs of `hidden`, swish, their matmuls at `precision`, a key of PRECISIONS, as ours'
+  policy.precision), deterministic evaluation as ours. Steady rate: see `brax_steady_sps`;
   wall with compile. Brax trains num_evals - 1 epochs (an evaluation before the first)."""
-  import functools
-
   from brax import envs as brax_envs
   from brax.training.agents.ppo import networks as brax_networks
   from brax.training.agents.ppo import train as brax_ppo
@@ -136,8 +137,20 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
   from mjx_graphrl.envs.legged import ensure_brax_compat
   ensure_brax_compat()
   b, stamps = BRAX_SETTINGS, []  # the settings ours trains with, so that the two cannot drift apart
-  factory = functools.partial(brax_networks.make_ppo_networks, policy_hidden_layer_sizes=hidden,
-                              value_hidden_layer_sizes=hidden, activation=jax.nn.swish)
+  value = PRECISIONS[precision]
+
+  def at_precision(net):  # Brax's networks set no precision: apply them at ours' (as with_precision does)
+    def apply(*a, **k):
+      with jax.default_matmul_precision(value):
+        return net.apply(*a, **k)
+    return dataclasses.replace(net, apply=apply)
+
+  def factory(*a, **k):  # only the networks: the physics keeps JAX's default on both sides
+    nets = brax_networks.make_ppo_networks(*a, policy_hidden_layer_sizes=hidden, value_hidden_layer_sizes=hidden,
+                                           activation=jax.nn.swish, **k)
+    return nets.replace(policy_network=at_precision(nets.policy_network),
+                        value_network=at_precision(nets.value_network))
+
   t0 = time.perf_counter()
   brax_ppo.train(
     environment=brax_envs.get_environment("ant", backend="mjx"), num_timesteps=num_timesteps,
@@ -193,6 +206,8 @@ def main(argv: list[str]) -> int:
                       choices=["brax", "policies", "seeds", "breakdown"])
   parser.add_argument("--ant-steps", type=positive_int, default=30_000_000,
                       help="part brax: env steps of each trainer, rounded up as Brax does (see above)")
+  parser.add_argument("--ant-precision", default="float32", choices=list(PRECISIONS),
+                      help="part brax: the matmul precision of both trainers' networks (default: %(default)s)")
   parser.add_argument("--legged-steps", type=positive_int, default=10_000_000,
                       help="env steps of each legged18 run of the policies part (default: %(default)s)")
   parser.add_argument("--num-envs", type=positive_int, default=4096,
@@ -263,16 +278,18 @@ def main(argv: list[str]) -> int:
   if "brax" in args.parts:
     ant = make_env("ant")
     hidden = (256, 256)
-    ours = train_timed(ant_cfg, ant, make_policy("mlp", ant, hidden_sizes=hidden, activation="swish"),
-                       args.chunks, args.warmup_chunks)
+    ours_policy = make_policy("mlp", ant, hidden_sizes=hidden, activation="swish", precision=args.ant_precision)
+    precision = ours_policy.precision  # float32 on a CPU, whatever was asked (as Brax's gets below)
+    ours = train_timed(ant_cfg, ant, ours_policy, args.chunks, args.warmup_chunks)
     # Printed and written now, so that a run cut off during Brax's training (a device lease ending)
     # still keeps ours; the side-by-side row follows once Brax's is measured.
     print(f"ours on the ant: {ours['steady_steps_per_s']:.3e} env-steps/s steady, reward {ours['reward']:.4g}, "
           f"wall {ours['wall_s']:.0f} s; now Brax's trainer", file=sys.stderr, flush=True)
-    write_jsonl([{"benchmark": "ppo_ant_ours", "num_envs": n_env, **ours, **info}], args.out)
+    write_jsonl([{"benchmark": "ppo_ant_ours", "num_envs": n_env, "precision": precision, **ours, **info}], args.out)
     brax = brax_baseline(ant_cfg.total_timesteps, args.chunks + 1, n_env, args.warmup_chunks,
-                         hidden)  # as many epochs as chunks
-    rows.append({"benchmark": "ppo_vs_brax_ant", "num_envs": n_env, "ours_steps_per_s": ours["steady_steps_per_s"],
+                         hidden, precision)  # as many epochs as chunks
+    rows.append({"benchmark": "ppo_vs_brax_ant", "num_envs": n_env, "precision": precision,
+                 "ours_steps_per_s": ours["steady_steps_per_s"],
                  "brax_steps_per_s": brax["steady_steps_per_s"], "ours_reward": ours["reward"],
                  "brax_reward": brax["reward"], "ours_wall_s": ours["wall_s"], "brax_wall_s": brax["wall_s"],
                  "ours_env_steps": ours["env_steps"], "brax_env_steps": brax["env_steps"],
