@@ -3,8 +3,10 @@
   python docs/benchmarks/profile_update.py OUT.jsonl [POLICY] [PRECISION] ['{"policy": {...}, "ppo": {...}}']
 
 Builds `benchmarks ppo`'s legged18 update (4096 envs, unroll 5 x 16, 32 minibatches, 4 epochs, plus the
-JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU), warms it up, traces two
-updates and sums the device's kernel time per kernel name and per kind of kernel (matmul,
+JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU; PROFILE_ENV=ant for Brax's ant, e.g.
+with '{"policy": {"hidden_sizes": [256, 256], "activation": "swish"}}' as the `brax` part trains it; WARMUP=N
+untimed updates first, default 4: an ant update is short, and the slow start lasts tens of calls), warms it
+up, traces two updates and sums the device's kernel time per kernel name and per kind of kernel (matmul,
 copy/transpose, the rest). Appends one JSON line to OUT.jsonl; with HLO=1 in the environment also
 writes hlo_<policy>.txt.gz (the optimized HLO) beside it. (On the GPU a kernel's `hlo_op` names its
 command buffer, not its fusion: hence kernel names.)
@@ -41,7 +43,8 @@ name = sys.argv[2] if len(sys.argv) > 2 else "recgcn"
 precision = sys.argv[3] if len(sys.argv) > 3 else "tf32"
 extra = json.loads(sys.argv[4]) if len(sys.argv) > 4 else {}
 os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
-env = make_env("legged18")
+env_name = os.environ.get("PROFILE_ENV", "legged18")
+env = make_env(env_name)
 policy = make_policy(name, env, precision=precision, **extra.get("policy", {}))
 cfg = legged_config(int(os.environ.get("NUM_ENVS", 4096)), 10**9, **extra.get("ppo", {}))
 fns = make_train(cfg, env, policy)
@@ -52,7 +55,7 @@ if os.environ.get("HLO") == "1":
   with gzip.open(os.path.join(os.path.dirname(os.path.abspath(out_path)), f"hlo_{name}.txt.gz"), "wt") as f:
     f.write(compiled.as_text())
 times = []
-for _ in range(4):  # the H100's slow start is over within a few multi-second calls
+for _ in range(int(os.environ.get("WARMUP", 4))):  # the slow start is over within a few multi-second calls
   t = time.perf_counter()
   state = jax.block_until_ready(compiled(state))
   times.append(time.perf_counter() - t)
@@ -90,7 +93,7 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
 wall_ms = (max(e for _, e in spans) - min(s for s, _ in spans)) / 1e6 if spans else float("nan")
 top = sorted(by_op.items(), key=lambda kv: -kv[1][0])[:40]
 result = {
-  "policy": name, "precision": policy.precision, "extra": extra, **machine_info(),
+  "env": env_name, "policy": name, "precision": policy.precision, "extra": extra, **machine_info(),
   "untraced_update_s": times, "traced_update_s": traced_s,
   "kernel_ms_per_update": busy / 2, "trace_span_ms_per_update": wall_ms / 2, "kernels_per_update": len(spans) / 2,
   "by_kind_ms_per_update": {k: v / 2 for k, v in by_kind.items()},
