@@ -4,7 +4,8 @@
 
 Builds `benchmarks ppo`'s legged18 update (4096 envs, unroll 5 x 16, 32 minibatches, 4 epochs, plus the
 JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU; PROFILE_ENV=ant for Brax's ant, e.g.
-with '{"policy": {"hidden_sizes": [256, 256], "activation": "swish"}}' as the `brax` part trains it; WARMUP=N
+with '{"policy": {"hidden_sizes": [256, 256], "activation": "swish"}}', the `brax` part's policy (the PPO
+settings stay legged18's, e.g. max_grad_norm 1, where the brax part's is 1e9: no matter for timing); WARMUP=N
 untimed updates first, default 4: an ant update is short, and the slow start lasts tens of calls), warms it
 up, traces two updates and sums the device's kernel time per kernel name and per kind of kernel (matmul,
 copy/transpose, the rest). Appends one JSON line to OUT.jsonl; with HLO=1 in the environment also

@@ -139,7 +139,7 @@ def brax_baseline(num_timesteps: int, num_evals: int, num_envs: int, warmup_epoc
   b, stamps = BRAX_SETTINGS, []  # the settings ours trains with, so that the two cannot drift apart
   value = PRECISIONS[precision]
 
-  def at_precision(net):  # Brax's networks set no precision: apply them at ours' (as with_precision does)
+  def at_precision(net):  # Brax's networks set no precision: apply them at ours' (as with_precision applies ours)
     def apply(*a, **k):
       with jax.default_matmul_precision(value):
         return net.apply(*a, **k)
