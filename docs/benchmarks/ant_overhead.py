@@ -33,6 +33,7 @@ cfg = PPOConfig(**{**BRAX_SETTINGS, "num_envs": n}, total_timesteps=10**9)
 steps = cfg.unroll_length * cfg.num_unrolls
 init, call = make_stepper(AutoReset(env), n, steps)
 physics = time_steady(call, init(jax.random.PRNGKey(0)))
+converged = [physics["warmup_converged"]]
 print(f"physics: {physics['per_call_s']:.4f} s per {steps} x {n} steps", file=sys.stderr, flush=True)
 for precision in precisions:
   policy = make_policy("mlp", env, hidden_sizes=(256, 256), activation="swish", precision=precision)
@@ -40,7 +41,9 @@ for precision in precisions:
   for epochs in (cfg.update_epochs, 1):
     fns = make_train(dataclasses.replace(cfg, update_epochs=epochs), env, policy)
     update = jax.jit(lambda s, fns=fns: fns.update(s)[0])
-    per_update[epochs] = time_steady(update, jax.jit(fns.init)(jax.random.PRNGKey(0)))["per_call_s"]
+    timing = time_steady(update, jax.jit(fns.init)(jax.random.PRNGKey(0)))
+    per_update[epochs] = timing["per_call_s"]
+    converged.append(timing["warmup_converged"])
     print(f"{precision}: update at {epochs} epoch(s) {per_update[epochs]:.4f} s", file=sys.stderr, flush=True)
   epoch_s = (per_update[cfg.update_epochs] - per_update[1]) / (cfg.update_epochs - 1)
   rollout_s = per_update[1] - epoch_s
@@ -49,7 +52,8 @@ for precision in precisions:
          "update_one_epoch_s": per_update[1], "epoch_s": epoch_s, "rollout_s": rollout_s,
          "rollout_beyond_physics_s": rollout_s - physics["per_call_s"],
          "sgd_step_ms": 1e3 * epoch_s / cfg.num_minibatches,
-         "steady_steps_per_s": n * steps / per_update[cfg.update_epochs], **machine_info()}
+         "steady_steps_per_s": n * steps / per_update[cfg.update_epochs],
+         "warmup_converged": all(converged[:1] + converged[-2:]), **machine_info()}
   with open(out_path, "a") as f:
     f.write(json.dumps(row) + "\n")
   print(json.dumps(row))
