@@ -42,6 +42,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def dot_precisions(fn, *args) -> list[str]:
+  """The precision of every dot_general in fn's jaxpr (nested jaxprs included)."""
+  import re
+
+  import jax
+
+  return re.findall(r"precision=(\([^)]*\)|\w+)", str(jax.make_jaxpr(fn)(*args)))
+
+
 def cpu_subprocess_env() -> dict:
   """Environment for a CLI run as a subprocess: CPU, fast compilation, the repo importable."""
   return {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT), "XLA_FLAGS": FAST_COMPILE}

@@ -14,7 +14,7 @@ import time
 import jax
 import jax.numpy as jnp
 import pytest
-from conftest import ROOT, cpu_subprocess_env
+from conftest import ROOT, cpu_subprocess_env, dot_precisions
 
 from mjx_graphrl.benchmarks.ppo import brax_steady_sps
 
@@ -458,20 +458,6 @@ def test_ppo_brax_part_keeps_our_ant_row_when_brax_is_cut_off(tmp_path, monkeypa
   assert "device" in rows[0] and "versions" in rows[0]
 
 
-def _dot_precisions(jaxpr) -> set[str]:
-  """The precision of every dot_general in a jaxpr, nested ones (pjit, ...) included."""
-  from jax.extend.core import jaxprs_in_params
-
-  jaxpr = getattr(jaxpr, "jaxpr", jaxpr)  # a ClosedJaxpr's
-  found = set()
-  for eqn in jaxpr.eqns:
-    if eqn.primitive.name == "dot_general":
-      found.add(str(eqn.params["precision"]))
-    for sub in jaxprs_in_params(eqn.params):
-      found |= _dot_precisions(sub)
-  return found
-
-
 def test_brax_baseline_applies_its_networks_at_the_asked_precision_and_leaves_the_rest(monkeypatch):
   """Brax's networks set no precision, so on a GPU JAX's default rounded their float32 matmuls to TF32
   while ours ran in float32: the throughput ratio compared two different computations."""
@@ -486,10 +472,10 @@ def test_brax_baseline_applies_its_networks_at_the_asked_precision_and_leaves_th
     for name in ("policy_network", "value_network"):
       net = getattr(nets, name)
       params = net.init(jax.random.PRNGKey(0))
-      apply = jax.make_jaxpr(lambda p, x, net=net: net.apply(None, p, x))
-      seen[name] = _dot_precisions(apply(params, jnp.ones((4, 3))))
+      seen[name] = set(dot_precisions(lambda p, x, net=net: net.apply(None, p, x), params, jnp.ones((4, 3))))
     # what the trainer traces outside its networks (the physics, in the real one) keeps JAX's default
-    seen["outside"] = _dot_precisions(jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))))
+    square = (lambda a: a @ a, jnp.ones((2, 2)))
+    seen["outside"] = ("dot_general" in str(jax.make_jaxpr(square[0])(square[1])), set(dot_precisions(*square)))
     progress_fn(0, {"eval/episode_reward": 1.0, "eval/walltime": 0.5})
 
   monkeypatch.setattr(brax_ppo, "train", fake_train)
@@ -497,7 +483,7 @@ def test_brax_baseline_applies_its_networks_at_the_asked_precision_and_leaves_th
     ppo.brax_baseline(1, 2, 4, 0, (5,), precision)
     for name in ("policy_network", "value_network"):
       assert seen[name] and all(expect in p for p in seen[name]), (precision, name, seen[name])
-    assert seen["outside"] == {"None"}
+    assert seen["outside"] == (True, set())  # a matmul, and no precision named (a jaxpr prints none then)
 
 
 def test_ppo_brax_part_gives_both_trainers_one_precision_and_records_it(tmp_path, monkeypatch):

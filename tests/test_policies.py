@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import jraph
 import numpy as np
 import pytest
+from conftest import dot_precisions
 
 from mjx_graphrl.benchmarks.policies import centipede
 from mjx_graphrl.errors import ConfigError
@@ -293,13 +294,6 @@ def test_creature_policy_gradients_need_no_scatter(name):
   assert "scatter" not in str(jax.make_jaxpr(jax.grad(loss))(params))
 
 
-def _dot_precisions(fn, *args) -> list[str]:
-  """The precision of every dot_general in fn's jaxpr (nested jaxprs included)."""
-  import re
-
-  return re.findall(r"precision=(\([^)]*\)|\w+)", str(jax.make_jaxpr(fn)(*args)))
-
-
 @pytest.mark.parametrize("name", ["mlp", "gcn", "recgcn", "consensus"])
 @pytest.mark.parametrize("precision, expected", [("float32", "(Precision.HIGHEST, Precision.HIGHEST)"),
                                                  ("bf16_3x", "BF16_BF16_F32_X3")])
@@ -326,7 +320,7 @@ def test_policy_precision_reaches_every_matmul_and_its_gradient(name, precision,
       _, out = policy.apply(p, obs, policy.initial_hidden())
       return jnp.sum(out.mean) + out.value
 
-    forward, backward = _dot_precisions(loss, params), _dot_precisions(jax.grad(loss), params)
+    forward, backward = dot_precisions(loss, params), dot_precisions(jax.grad(loss), params)
     assert forward and len(backward) > len(forward)
     assert set(forward) == set(backward) == {expected}
 
@@ -339,7 +333,7 @@ def test_gconv_gru_apply_stays_float32_under_a_lower_global_precision():
   params = {c: {"weight": jnp.ones((3, 2 if "_x_" in c else 4, 4)), "bias": jnp.zeros(4)}
             for c in ("conv_x_z", "conv_x_r", "conv_x_h", "conv_h_z", "conv_h_r", "conv_h_h")}
   with jax.default_matmul_precision("bfloat16"):
-    precisions = _dot_precisions(lambda x: gconv_gru_apply(params, x, s, r), jnp.ones((3, 2)))
+    precisions = dot_precisions(lambda x: gconv_gru_apply(params, x, s, r), jnp.ones((3, 2)))
   assert precisions and set(precisions) == {"(Precision.HIGHEST, Precision.HIGHEST)"}
 
 
@@ -362,7 +356,7 @@ def test_unknown_precision_is_a_config_error_and_a_gpu_precision_falls_back_on_c
     assert make_policy("gcn", env, precision="bf16_3x").precision == "float32"
   obs = {"nodes": jnp.ones((env.num_nodes, 3))}
   params = policy.init(jax.random.PRNGKey(0), obs)
-  assert set(_dot_precisions(lambda p: policy.apply(p, obs)[1].value, params)) == {
+  assert set(dot_precisions(lambda p: policy.apply(p, obs)[1].value, params)) == {
     "(Precision.HIGHEST, Precision.HIGHEST)"}
 
 
