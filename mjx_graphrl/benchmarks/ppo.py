@@ -176,28 +176,30 @@ def legged_config(num_envs: int, total_timesteps: int, **overrides) -> PPOConfig
   return build_config(PPOConfig, {**base, **overrides}, "--ppo-set ppo")
 
 
-def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3) -> dict:
+def update_breakdown(config: PPOConfig, env, policy, timed_calls: int = 3, **warmup) -> dict:
   """Steady seconds of one PPO update at config.update_epochs = E (>= 2) and at 1 epoch, and what they
   imply, since they differ only in the learner's epochs: epoch_s = (T(E) - T(1)) / (E - 1) and
-  rollout_s = T(1) - epoch_s (physics, policy forward and GAE)."""
+  rollout_s = T(1) - epoch_s (physics, policy forward and GAE). `warmup`: time_steady's window,
+  min_warmup_calls and max_warmup_calls, for updates far shorter than legged18's (the ant's)."""
+  # Legged18 updates take seconds: by default warm up in windows of 2 calls (the slow start is over
+  # within a few).
+  warmup = {"window": 2, "min_warmup_calls": 2, "max_warmup_calls": 8, **warmup}
   epochs = config.update_epochs
   if epochs < 2:
     raise ValueError(f"update_breakdown: needs update_epochs >= 2 to tell the rollout from the learner, got {epochs}")
-  per_update = {}
+  per_update, converged = {}, True
   for e in (epochs, 1):
     fns = make_train(dataclasses.replace(config, update_epochs=e), env, policy)
     update = jax.jit(lambda s, fns=fns: fns.update(s)[0])
-    # Updates take seconds: warm up in windows of 2 calls (the slow start is over within a few).
-    t = time_steady(update, jax.jit(fns.init)(jax.random.PRNGKey(0)), window=2, min_warmup_calls=2,
-                    max_warmup_calls=8, timed_calls=timed_calls)
-    per_update[e] = t["per_call_s"]
+    t = time_steady(update, jax.jit(fns.init)(jax.random.PRNGKey(0)), timed_calls=timed_calls, **warmup)
+    per_update[e], converged = t["per_call_s"], converged and t["warmup_converged"]
     print(f"  {policy.name} update at {e} epoch(s): {t['per_call_s']:.3f} s steady", file=sys.stderr, flush=True)
   epoch_s = (per_update[epochs] - per_update[1]) / (epochs - 1)
   return {"update_s": per_update[epochs], "update_one_epoch_s": per_update[1], "epochs": epochs,
           "rollout_s": per_update[1] - epoch_s, "epoch_s": epoch_s,
           "sgd_step_ms": 1e3 * epoch_s / config.num_minibatches, "learner_share": epochs * epoch_s / per_update[epochs],
           "steps_per_update": config.steps_per_update,
-          "steady_steps_per_s": config.steps_per_update / per_update[epochs]}
+          "steady_steps_per_s": config.steps_per_update / per_update[epochs], "warmup_converged": converged}
 
 
 def main(argv: list[str]) -> int:
