@@ -15,9 +15,10 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 GROUPS = ("env", "policy", "algo")
 
 
-def check_group_choices(argv: list[str]) -> None:
+def check_group_choices(argv: list[str]) -> dict[str, str]:
   """Reject an unknown env/policy/algo name, or a group named twice, with one line and exit 2, before
-  Hydra or JAX start. A sweep's comma-separated names (`-m env=legged6,legged10`) are checked each."""
+  Hydra or JAX start. A sweep's comma-separated names (`-m env=legged6,legged10`) are checked each.
+  Returns the groups given: name -> value (as written, commas and all)."""
   sweep = any(a in ("-m", "--multirun") or a.upper() == "HYDRA.MODE=MULTIRUN" for a in argv)
   given = {}
   for arg in argv:
@@ -36,6 +37,7 @@ def check_group_choices(argv: list[str]) -> None:
         if name not in choices:
           print(f"error: unknown {key} '{name}'; valid choices: {', '.join(choices)}", file=sys.stderr)
           sys.exit(2)
+  return given
 
 
 def check_overrides(argv: list[str]) -> None:
@@ -328,13 +330,12 @@ def check_resume(run: Path, raw: dict) -> None:
 STARTUP_STOP = "interrupted before training started: nothing was trained"
 
 
-def preload(argv: list[str]) -> None:
+def preload(groups: dict[str, str]) -> None:
   """Import what a run loads, while Ctrl-C is held: jax, the runners (orbax, tensorboardX) and, for a
-  creature (or the ant), MuJoCo and MJX."""
+  creature (or the ant), MuJoCo and MJX. `groups`: check_group_choices' (the swarm is the default env)."""
   import importlib
 
-  creature = any(a.lstrip("+").startswith("env=") and set(a.partition("=")[2].split(",")) - {"consensus"}
-                 for a in argv)
+  creature = bool(set(groups.get("env", "consensus").split(",")) - {"consensus"})
   modules = ["jax", "tensorboardX", "hydra", "mjx_graphrl.algos.ppo_run", "mjx_graphrl.algos.imitation_run"]
   for name in modules + (["mujoco", "mujoco.mjx"] if creature else []):
     importlib.import_module(name)
@@ -345,9 +346,9 @@ if __name__ == "__main__":
 
   try:
     held = HeldCtrlC(STARTUP_STOP)
-    check_group_choices(sys.argv[1:])
+    groups = check_group_choices(sys.argv[1:])
     check_overrides(sys.argv[1:])
-    preload(sys.argv[1:])
+    preload(groups)
     redeliver_swallowed_ctrl_c()  # a Ctrl-C inside jax's garbage-collector callback still stops the run
     main(held.release)
   except KeyboardInterrupt:  # Ctrl-C while Hydra, JAX or the env still load (main answers it from then on)
