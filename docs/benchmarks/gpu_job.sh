@@ -12,6 +12,9 @@
 # of PROF) and lvm (docs/benchmarks/learner_vs_micro.py at 4096 envs). Session 13 added bptt
 # (docs/benchmarks/bptt_memory.py: recgcn's update with and without remat / unroll_bptt, 4096 envs,
 # TF32, compiled at once and timed interleaved).
+# Session 43: PROFILE_ENV=ant WARMUP=40 PROF='mlp tf32 {...the brax part's policy...}' PARTS="prof:190", once as
+# it is and once with XLA_FLAGS=--xla_gpu_enable_command_buffer= (every kernel, gemms too, then maps to its
+# source; HLO=1 also returns the HLO and every kernel's time).
 # Each part NAME:SECONDS runs under `timeout SECONDS` (a part that outruns its slot is killed; the rows
 # it finished are kept) with its output in $OUT/NAME.log; its JSON lines (those starting with '{') are
 # echoed after it. Settings: BS (batch sizes of `envs`), ENVS, POL (policies of `legged`), LS (their env
