@@ -3,19 +3,20 @@
   python docs/benchmarks/profile_update.py OUT.jsonl [POLICY] [PRECISION] ['{"policy": {...}, "ppo": {...}}']
 
 Builds `benchmarks ppo`'s legged18 update (4096 envs, unroll 5 x 16, 32 minibatches, 4 epochs, plus the
-JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU; PROFILE_ENV=ant for Brax's ant, e.g.
-with '{"policy": {"hidden_sizes": [256, 256], "activation": "swish"}}', the `brax` part's policy (the PPO
-settings stay legged18's, e.g. max_grad_norm 1, where the brax part's is 1e9: no matter for timing); WARMUP=N
-untimed updates first, default 4: an ant update is short, and the slow start lasts tens of calls), warms it
-up, traces two updates and sums the device's kernel time per kernel name and per kind of kernel (matmul,
-copy/transpose, the rest). Appends one JSON line to OUT.jsonl; with HLO=1 in the environment also
-writes hlo_<policy>.txt.gz (the optimized HLO) and ops_<policy>.json (time per kernel and hlo_op) beside
-it. (On the GPU a kernel's `hlo_op` names its command buffer, not its fusion: hence kernel names.)
+JSON's overrides; NUM_ENVS=64 in the environment for a quick try on a CPU; PROFILE_ENV=ant for Brax's ant,
+e.g. with '{"policy": {"hidden_sizes": [256, 256], "activation": "swish"}}', the `brax` part's policy (the
+PPO settings stay legged18's, e.g. max_grad_norm 1, where the brax part's is 1e9: no matter for timing);
+WARMUP=N untraced updates first (timed one by one), default 4: an ant update is short, and the slow start
+lasts tens of calls), warms it up, traces two updates and sums the device's kernel time per kernel name
+and per kind of kernel (matmul, copy/transpose, the rest). Appends one JSON line to OUT.jsonl; with HLO=1
+in the environment also writes hlo_<policy>.txt.gz (the optimized HLO) and ops_<policy>.json (time per
+kernel and hlo_op) beside it. (On the GPU a kernel's `hlo_op` names its command buffer, not its fusion,
+unless command buffers are off: hence kernel names.)
 It also sums kernel time by the Python source of the HLO instruction each kernel runs (the instruction's
 `metadata`: a fusion carries its root op's), as `by_source_ms_per_update` (physics, policy, optimizer, ...)
-and `top_lines` (file:line). A kernel maps by its own name (XLA names a fusion's kernel after it) or else
-by its `hlo_op`; cuBLAS gemms map only with command buffers off
-(XLA_FLAGS=--xla_gpu_enable_command_buffer=), as their kernels are cuBLAS's own.
+and `top_lines` (file:line). A kernel maps by its `hlo_op` or else by its own name (XLA names a fusion's
+kernel after it: the first of identical fusions that share one); cuBLAS gemms map only with command
+buffers off (XLA_FLAGS=--xla_gpu_enable_command_buffer=), as their kernels are cuBLAS's own.
 """
 import collections
 import glob
@@ -163,7 +164,9 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
         if "memcpy" in ev.name.lower():
           copies[str(stats.get("hlo_op", ""))][0] += ms
           copies[str(stats.get("hlo_op", ""))][1] += 1
-        hit = sources.get(sanitize(ev.name)) or sources.get(sanitize(str(stats.get("hlo_op", ""))))
+        # hlo_op first: XLA compiles identical fusions to one kernel, named after the first of them, so a
+        # kernel's name can be another instruction's (with command buffers on, hlo_op names the buffer).
+        hit = sources.get(sanitize(str(stats.get("hlo_op", "")))) or sources.get(sanitize(ev.name))
         if hit:
           by_source[category(*hit)] += ms
           by_line[hit[0][0].split("site-packages/")[-1].split("/work/main/")[-1]] += ms
