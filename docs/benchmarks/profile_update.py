@@ -30,11 +30,14 @@ import time
 
 import jax
 
+import mjx_graphrl
 from mjx_graphrl.algos.ppo import make_train
 from mjx_graphrl.benchmarks.common import machine_info
 from mjx_graphrl.benchmarks.ppo import legged_config
 from mjx_graphrl.envs import make_env
 from mjx_graphrl.policies import make_policy
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(mjx_graphrl.__file__))) + os.sep  # stripped from file names
 
 
 def sanitize(name: str) -> str:
@@ -90,7 +93,7 @@ def category(stack: tuple[str, ...], op_name: str) -> str:
   for needle, cat in (("mujoco/mjx", "physics (mjx)"), ("brax/", "brax env"), ("optax/", "optimizer"),
                       ("mjx_graphrl/policies", "policy"), ("flax/", "policy"), ("algos/losses", "ppo losses"),
                       ("algos/normalization", "obs normalization"), ("mjx_graphrl/envs", "env wrappers"),
-                      ("random", "rng"), ("prng", "rng"), ("algos/ppo", "ppo")):
+                      ("jax/_src/random", "rng"), ("jax/_src/prng", "rng"), ("algos/ppo", "ppo")):
     if needle in joined:
       return cat + (" backward" if backward and cat in ("policy", "ppo losses", "obs normalization") else "")
   return "other: " + stack[0].rsplit("/", 1)[-1].split(":")[0]
@@ -169,7 +172,7 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
         hit = sources.get(sanitize(str(stats.get("hlo_op", "")))) or sources.get(sanitize(ev.name))
         if hit:
           by_source[category(*hit)] += ms
-          by_line[hit[0][0].split("site-packages/")[-1].split("/work/main/")[-1]] += ms
+          by_line[hit[0][0].split("site-packages/")[-1].removeprefix(REPO)] += ms
         else:
           by_source["unmapped"] += ms
           unmapped[ev.name[:60]] += ms
