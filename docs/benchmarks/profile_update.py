@@ -16,7 +16,9 @@ It also sums kernel time by the Python source of the HLO instruction each kernel
 `metadata`: a fusion carries its root op's), as `by_source_ms_per_update` (physics, policy, optimizer, ...)
 and `top_lines` (file:line). A kernel maps by its `hlo_op` or else by its own name (XLA names a fusion's
 kernel after it: the first of identical fusions that share one); cuBLAS gemms map only with command
-buffers off (XLA_FLAGS=--xla_gpu_enable_command_buffer=), as their kernels are cuBLAS's own.
+buffers off (XLA_FLAGS=--xla_gpu_enable_command_buffer=), as their kernels are cuBLAS's own. The HLO keeps
+one or two frames of an instruction's stack, mostly the innermost, so a shared helper's kernels count where
+the helper lives: `wrappers.select` counts as "env wrappers" also where the SGD step calls it.
 """
 import collections
 import glob
@@ -87,7 +89,7 @@ def hlo_sources(hlo_text: str) -> dict[str, tuple[tuple[str, ...], str]]:
 
 
 def category(stack: tuple[str, ...], op_name: str) -> str:
-  """What a kernel's source belongs to: the first of these found anywhere in its Python stack."""
+  """What a kernel's source belongs to: the first of these found anywhere in its (short) Python stack."""
   backward = "transpose(" in op_name
   joined = " ".join(stack)
   for needle, cat in (("mujoco/mjx", "physics (mjx)"), ("brax/", "brax env"), ("optax/", "optimizer"),
