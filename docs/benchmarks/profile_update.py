@@ -123,10 +123,11 @@ fns = make_train(cfg, env, policy)
 update = jax.jit(lambda s: fns.update(s)[0])
 state = jax.jit(fns.init)(jax.random.PRNGKey(0))
 compiled = update.lower(state).compile()
-sources = hlo_sources(compiled.as_text())
+hlo_text = compiled.as_text()
+sources = hlo_sources(hlo_text)
 if os.environ.get("HLO") == "1":
   with gzip.open(os.path.join(os.path.dirname(os.path.abspath(out_path)), f"hlo_{name}.txt.gz"), "wt") as f:
-    f.write(compiled.as_text())
+    f.write(hlo_text)
 times = []
 for _ in range(int(os.environ.get("WARMUP", 4))):  # the slow start is over within a few multi-second calls
   t = time.perf_counter()
@@ -141,7 +142,6 @@ traced_s = (time.perf_counter() - t) / 2
 
 by_op, by_kind = collections.defaultdict(lambda: [0.0, 0, ""]), collections.Counter()
 by_source, by_line, unmapped = collections.Counter(), collections.Counter(), collections.Counter()
-copies = collections.defaultdict(lambda: [0.0, 0])  # device-to-device copies by the HLO op that made them
 by_kernel_op = collections.defaultdict(lambda: [0.0, 0])
 spans, busy = [], 0.0
 on_gpu = jax.default_backend() == "gpu"
@@ -162,16 +162,14 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
         row = by_op[op]
         row[0] += ms
         row[1] += 1
-        row[2] = row[2] or str(stats.get("hlo_op", ""))[:60]
+        hlo_op = str(stats.get("hlo_op", ""))
+        row[2] = row[2] or hlo_op[:60]
         by_kind[kind(ev.name)] += ms
-        by_kernel_op[(ev.name, str(stats.get("hlo_op", "")))][0] += ms
-        by_kernel_op[(ev.name, str(stats.get("hlo_op", "")))][1] += 1
-        if "memcpy" in ev.name.lower():
-          copies[str(stats.get("hlo_op", ""))][0] += ms
-          copies[str(stats.get("hlo_op", ""))][1] += 1
+        by_kernel_op[(ev.name, hlo_op)][0] += ms
+        by_kernel_op[(ev.name, hlo_op)][1] += 1
         # hlo_op first: XLA compiles identical fusions to one kernel, named after the first of them, so a
         # kernel's name can be another instruction's (with command buffers on, hlo_op names the buffer).
-        hit = sources.get(sanitize(str(stats.get("hlo_op", "")))) or sources.get(sanitize(ev.name))
+        hit = sources.get(sanitize(hlo_op)) or sources.get(sanitize(ev.name))
         if hit:
           by_source[category(*hit)] += ms
           by_line[hit[0][0].split("site-packages/")[-1].removeprefix(REPO)] += ms
@@ -182,6 +180,11 @@ for path in glob.glob(os.path.join(trace_dir, "**", "*.xplane.pb"), recursive=Tr
         spans.append((ev.start_ns, ev.start_ns + ev.duration_ns))
 wall_ms = (max(e for _, e in spans) - min(s for s, _ in spans)) / 1e6 if spans else float("nan")
 top = sorted(by_op.items(), key=lambda kv: -kv[1][0])[:40]
+copies = collections.defaultdict(lambda: [0.0, 0])  # device-to-device copies by the HLO op that made them
+for (kernel, hlo_op), (ms, n) in by_kernel_op.items():
+  if "memcpy" in kernel.lower():
+    copies[hlo_op][0] += ms
+    copies[hlo_op][1] += n
 result = {
   "env": env_name, "policy": name, "precision": policy.precision, "extra": extra, **machine_info(),
   "untraced_update_s": times, "traced_update_s": traced_s,
