@@ -474,8 +474,8 @@ def test_brax_baseline_applies_its_networks_at_the_asked_precision_and_leaves_th
       params = net.init(jax.random.PRNGKey(0))
       seen[name] = set(dot_precisions(lambda p, x, net=net: net.apply(None, p, x), params, jnp.ones((4, 3))))
     # what the trainer traces outside its networks (the physics, in the real one) keeps JAX's default
-    square = (lambda a: a @ a, jnp.ones((2, 2)))
-    seen["outside"] = ("dot_general" in str(jax.make_jaxpr(square[0])(square[1])), set(dot_precisions(*square)))
+    square, x = (lambda a: a @ a), jnp.ones((2, 2))
+    seen["outside"] = ("dot_general" in str(jax.make_jaxpr(square)(x)), set(dot_precisions(square, x)))
     progress_fn(0, {"eval/episode_reward": 1.0, "eval/walltime": 0.5})
 
   monkeypatch.setattr(brax_ppo, "train", fake_train)
